@@ -1,0 +1,93 @@
+"""LQR design functions against independent calculations."""
+
+import control
+import numpy as np
+import pytest
+from scipy.integrate import quad_vec
+from scipy.linalg import expm
+
+from quadlab.control.lqr import DesignError, dlqr, lqr, lqrd, zoh_cost
+
+
+def _random_system(rng, n, m):
+    while True:
+        A = rng.normal(size=(n, n))
+        B = rng.normal(size=(n, m))
+        ctrb = np.hstack([np.linalg.matrix_power(A, k) @ B for k in range(n)])
+        if np.linalg.matrix_rank(ctrb) == n:
+            break
+    M = rng.normal(size=(n, n))
+    Q = M @ M.T + 0.1 * np.eye(n)
+    Mr = rng.normal(size=(m, m))
+    R = Mr @ Mr.T + 0.5 * np.eye(m)
+    return A, B, Q, R
+
+
+def _lqrd_by_quadrature(A, B, Q, R, dt):
+    """Independent lqrd: quadrature of the sampled cost, then python-control's dlqr."""
+    n, m = B.shape
+    F = np.zeros((n + m, n + m))
+    F[:n, :n], F[:n, n:] = A, B
+    W = np.block([[Q, np.zeros((n, m))], [np.zeros((m, n)), R]])
+    Wd, _ = quad_vec(lambda t: expm(F.T * t) @ W @ expm(F * t), 0.0, dt, epsabs=1e-14, epsrel=1e-12)
+    Phi = expm(F * dt)
+    Ad, Bd = Phi[:n, :n], Phi[:n, n:]
+    K, S, E = control.dlqr(Ad, Bd, Wd[:n, :n], Wd[n:, n:], Wd[:n, n:])
+    return np.asarray(K), np.asarray(S)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_lqrd_matches_independent_quadrature(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 9))
+    m = int(rng.integers(1, 4))
+    A, B, Q, R = _random_system(rng, n, m)
+    dt = float(rng.choice([0.01, 0.05, 0.1]))
+    K, S, E = lqrd(A, B, Q, R, dt)
+    Kr, Sr = _lqrd_by_quadrature(A, B, Q, R, dt)
+    np.testing.assert_allclose(K, Kr, rtol=1e-8, atol=1e-8 * np.abs(Kr).max())
+    np.testing.assert_allclose(S, Sr, rtol=1e-8, atol=1e-8 * np.abs(Sr).max())
+    Ad, Bd, *_ = zoh_cost(A, B, Q, R, dt)
+    np.testing.assert_allclose(np.sort_complex(E), np.sort_complex(np.linalg.eigvals(Ad - Bd @ K)))
+    assert np.all(np.abs(E) < 1)
+
+
+def test_lqrd_tends_to_continuous_lqr_as_dt_shrinks():
+    rng = np.random.default_rng(99)
+    A, B, Q, R = _random_system(rng, 4, 2)
+    Kc, _, _ = lqr(A, B, Q, R)
+    Kd, _, _ = lqrd(A, B, Q, R, 1e-5)
+    np.testing.assert_allclose(Kd, Kc, rtol=1e-3)
+
+
+def test_lqr_and_dlqr_agree_with_python_control():
+    rng = np.random.default_rng(5)
+    A, B, Q, R = _random_system(rng, 5, 2)
+    K, S, E = lqr(A, B, Q, R)
+    Kr, Sr, Er = control.lqr(A, B, Q, R)
+    np.testing.assert_allclose(K, Kr, rtol=1e-9)
+    Ad = expm(A * 0.1)
+    K, S, E = dlqr(Ad, B, Q, R)
+    Kr, Sr, Er = control.dlqr(Ad, B, Q, R)
+    np.testing.assert_allclose(K, Kr, rtol=1e-9)
+
+
+def test_bad_weights_and_unstabilizable_systems():
+    A = np.array([[0.0, 1.0], [0.0, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    with pytest.raises(DesignError, match="Q must be symmetric"):
+        lqrd(A, B, [[1, 2], [0, 1]], [[1]], 0.01)
+    with pytest.raises(DesignError, match="Q must be positive semidefinite"):
+        lqrd(A, B, np.diag([1, -1]), [[1]], 0.01)
+    with pytest.raises(DesignError, match="R must be positive definite"):
+        lqrd(A, B, np.eye(2), [[0]], 0.01)
+    with pytest.raises(DesignError, match=r"Q must have shape \(2, 2\)"):
+        lqrd(A, B, np.eye(3), [[1]], 0.01)
+    with pytest.raises(DesignError, match="dt must be finite and > 0"):
+        lqrd(A, B, np.eye(2), [[1]], 0.0)
+    A2 = np.diag([1.0, -1.0])
+    B2 = np.array([[0.0], [1.0]])  # the unstable mode is not reachable
+    with pytest.raises(DesignError, match="not stabilizable"):
+        lqrd(A2, B2, np.eye(2), [[1]], 0.01)
+    with pytest.raises(DesignError, match="not stabilizable"):
+        lqr(A2, B2, np.eye(2), [[1]])
