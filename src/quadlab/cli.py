@@ -151,6 +151,122 @@ def design(
                 io.stdout.print(f"[yellow]note[/] {a}/{s.name}: {s.spec.errata}")
 
 
+OutOpt = Annotated[
+    Path | None,
+    typer.Option("--out", help="Directory for figures (PNG) and data (CSV); none if omitted."),
+]
+
+
+def _one_architecture(name: str) -> str:
+    if name not in ARCHITECTURES:
+        raise ParameterError(f"--architecture must be one of {list(ARCHITECTURES)}, got {name!r}")
+    return name
+
+
+@app.command()
+def step(
+    architecture: Annotated[str, typer.Option("--architecture", "-a", help="Architecture.")],
+    config: ConfigOpt = None,
+    out: OutOpt = None,
+    json: JsonOpt = False,
+) -> None:
+    """Section 7.1: step response of each subsystem on the nonlinear closed loop."""
+    from quadlab.studies import figures
+    from quadlab.studies.step import run_step_study
+
+    try:
+        arch = _one_architecture(architecture)
+        params, doc = io.load_config(config)
+        weights = weights_from_config(doc).get(arch)
+        io.stderr.print(f"[dim]simulating the step responses of {arch} …[/]")
+        study = run_step_study(arch, params, weights=weights)
+    except (ParameterError, DesignError, ValueError) as exc:
+        _fail(exc)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        figures.save(figures.step_figure(study), out / f"step-{arch}.png")
+        for sub, res in study.runs.items():
+            res.save(out / f"step-{arch}-{sub}.parquet")
+        io.stderr.print(f"[dim]wrote figures and data to {out}[/]")
+    if json:
+        io.print_json(study.to_dict())
+        return
+    t = Table(title=f"{arch}: step responses (2 % settling)", header_style="bold")
+    for col in ("subsystem", "step", "Mp (%)", "ts (s)", "thesis Mp (%)", "thesis ts (s)",
+                "ss error", "criteria"):
+        t.add_column(col, justify="left" if col in ("subsystem", "criteria") else "right")
+    for sub, m in study.metrics.items():
+        th = m.thesis or {}
+        t.add_row(
+            sub, f"{m.amplitude:g} {m.unit}", f"{m.overshoot_percent:.2f}",
+            "—" if m.settling_time_s is None else f"{m.settling_time_s:.2f}",
+            "—" if not th else f"{th['overshoot_percent']:.2f}",
+            "—" if not th else f"{th['settling_time_s']:.2f}",
+            f"{m.steady_state_error:.1e}",
+            "[green]met[/]" if m.meets_criteria else "[red]not met[/]",
+        )
+    io.stdout.print(t)
+
+
+def _scales(text: str, what: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ParameterError(f"{what} must be comma-separated numbers, got {text!r}") from None
+    if not vals or any(not np.isfinite(v) or v <= 0 for v in vals):
+        raise ParameterError(f"{what} must be finite numbers > 0, got {text!r}")
+    return vals
+
+
+@app.command()
+def robustness(
+    architecture: Annotated[str, typer.Option("--architecture", "-a", help="Architecture.")],
+    mass_scale: Annotated[str, typer.Option(help="Comma-separated plant mass factors.")] = (
+        "0.5,1,1.5"),
+    inertia_scale: Annotated[str, typer.Option(help="Comma-separated plant inertia factors.")] = (
+        "0.25,0.5,1,1.5,2,4"),
+    config: ConfigOpt = None,
+    out: OutOpt = None,
+    json: JsonOpt = False,
+) -> None:
+    """Section 7.2: 3 m steps and a 0.1 rad/s yaw ramp over a mass × inertia grid."""
+    from quadlab.studies import figures
+    from quadlab.studies.robustness import run_robustness
+
+    try:
+        arch = _one_architecture(architecture)
+        ms = _scales(mass_scale, "--mass-scale")
+        js = _scales(inertia_scale, "--inertia-scale")
+        params, doc = io.load_config(config)
+        weights = weights_from_config(doc).get(arch)
+        io.stderr.print(f"[dim]simulating {len(ms) * len(js)} plants of {arch} in one batch …[/]")
+        study = run_robustness(arch, params, ms, js, weights=weights)
+    except (ParameterError, DesignError, ValueError) as exc:
+        _fail(exc)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        figures.save(figures.robustness_map(study), out / f"robustness-map-{arch}.png")
+        figures.save(figures.robustness_responses(study), out / f"robustness-{arch}.png")
+        study.result.save(out / f"robustness-{arch}.parquet")
+        io.stderr.print(f"[dim]wrote figures and data to {out}[/]")
+    if json:
+        io.print_json(study.to_dict())
+        return
+    t = Table(title=f"{arch}: robustness (mass × inertia)", header_style="bold")
+    t.add_column("mass ×", justify="right")
+    for j in js:
+        t.add_column(f"I ×{j:g}", justify="center")
+    style = {"settled": "green", "oscillatory": "yellow", "unstable": "red"}
+    for i, m in enumerate(ms):
+        row = [f"{m:g}"]
+        for j in range(len(js)):
+            c = study.cells[i * len(js) + j]
+            mark = "✓" if c["meets_criteria"] else "✗"
+            row.append(f"[{style[c['behaviour']]}]{mark} {c['behaviour']}[/]")
+        t.add_row(*row)
+    io.stdout.print(t)
+
+
 def main() -> None:  # pragma: no cover - console entry point
     app()
 

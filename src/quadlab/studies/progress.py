@@ -47,16 +47,16 @@ class ProgressSink(Protocol):
 class NullProgress:
     """A :class:`ProgressSink` that shows nothing."""
 
-    def start(self, total: int) -> None:  # noqa: D102 - see ProgressSink
+    def start(self, total: int) -> None:
         pass
 
-    def advance(self, unit_id: str, ok: bool) -> None:  # noqa: D102
+    def advance(self, unit_id: str, ok: bool) -> None:
         pass
 
-    def retry(self, unit_id: str, reason: str) -> None:  # noqa: D102
+    def retry(self, unit_id: str, reason: str) -> None:
         pass
 
-    def stop(self) -> None:  # noqa: D102
+    def stop(self) -> None:
         pass
 
 

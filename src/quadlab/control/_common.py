@@ -1,0 +1,63 @@
+"""Pieces the architectures share: Euler rates from the state, the heading frame, gains."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadlab.control.base import StateEstimate
+from quadlab.control.designs import SubsystemDesign
+
+__all__ = ["euler_rates", "heading_rotate", "gain_row", "check_inputs"]
+
+
+def euler_rates(x: np.ndarray) -> np.ndarray:
+    """``[φ̇, θ̇, ψ̇]`` from the state by eq. (3.4), shape (N, 3). Needs ``|θ| < π/2``."""
+    sf, cf = np.sin(x[:, 3]), np.cos(x[:, 3])
+    tt, ct = np.tan(x[:, 4]), np.cos(x[:, 4])
+    p, q, r = x[:, 9], x[:, 10], x[:, 11]
+    a = q * sf + r * cf
+    return np.column_stack([p + a * tt, q * cf - r * sf, a / ct])
+
+
+def heading_rotate(vx: np.ndarray, vy: np.ndarray, psi: np.ndarray):
+    """Rotate an inertial x–y vector into the heading (yaw-only) frame: ``Rz(ψ)ᵀ v``.
+
+    The linear x and y subsystems (3.38), (3.50), (5.4), (5.7) are written in the body-fixed
+    orientation. The controllers rotate the inertial position *and its integrator* into this
+    frame and then apply each loop's gains. (5.2) and (5.11) as printed rotate the already
+    gained terms instead; since the y loop's gains have the opposite sign to the x loop's
+    (``B = [0, −g]`` in (5.8)), that mixes the loops wrongly once ψ ≠ 0 and diverges on the
+    yaw ramp of Section 7.2. At ψ = 0 both forms agree. The heading rotation is the first two
+    rows of ``ᴮR_I`` at the hover point; it keeps a height error from leaking into pitch and
+    roll through ``sin θ``.
+    """
+    c, s = np.cos(psi), np.sin(psi)
+    return c * vx + s * vy, -s * vx + c * vy
+
+
+def gain_row(design: SubsystemDesign) -> np.ndarray:
+    """The single row of ``K̄`` (4.23) as a 1-D array."""
+    K = np.asarray(design.K)
+    if K.shape[0] != 1:
+        raise ValueError(f"{design.name}: expected a single-input gain, got shape {K.shape}")
+    return K[0].copy()
+
+
+def check_inputs(estimate: StateEstimate, reference: np.ndarray, n: int | None = None):
+    """Validate the controller inputs; return ``(x (N, 12), ref (N, 4))``.
+
+    A non-finite state or reference is an error naming which, never a silent NaN command.
+    """
+    x = np.asarray(estimate.x, dtype=float)
+    if x.ndim != 2 or x.shape[1] != 12:
+        raise ValueError(f"estimate.x must have shape (N, 12), got {x.shape}")
+    ref = np.broadcast_to(np.asarray(reference, dtype=float), (x.shape[0], 4))
+    if n is not None and x.shape[0] != n:
+        raise ValueError(f"controller was reset for {n} vehicles, got {x.shape[0]}")
+    if not np.all(np.isfinite(x)):
+        bad = np.unique(np.nonzero(~np.isfinite(x))[0]).tolist()
+        raise ValueError(f"state estimate is not finite for vehicle(s) {bad}")
+    if not np.all(np.isfinite(ref)):
+        bad = np.unique(np.nonzero(~np.isfinite(ref))[0]).tolist()
+        raise ValueError(f"reference is not finite for vehicle(s) {bad}")
+    return x, ref

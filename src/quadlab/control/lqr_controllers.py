@@ -1,0 +1,122 @@
+"""The two linear architectures of Section 5.1: LQR with integral action.
+
+``lqr-single`` (Fig. 5.1, eqs. 5.1–5.3): one loop per hover subsystem; the x and y subsystems
+(3.39), (3.51) command pitch and roll moments directly.
+``lqr-cascade`` (Fig. 5.2, eqs. 5.10–5.11): the outer position loops (5.5), (5.8) produce the
+pitch and roll references of the inner attitude loops (3.32), (3.45).
+
+Each loop is ``u = −K̄ [x_sub; ζ]`` with ``ζ̇ = ref − y`` (4.18)–(4.23): the reference enters
+through the integrator only, as in Fig. 4.2. Integrators advance by forward Euler over the
+controller period after the command is computed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadlab.constants import DEFAULT_DT
+from quadlab.control._common import check_inputs, euler_rates, gain_row, heading_rotate
+from quadlab.control.base import StateEstimate
+from quadlab.control.designs import ArchitectureDesign, design_architecture
+from quadlab.model.params import VehicleParams
+
+__all__ = ["LQRSingleLoop", "LQRCascade"]
+
+
+class _LinearBase:
+    """State kept: integrator values ``zeta`` (N, k) in a fixed order, the batch size."""
+
+    name = ""
+    integrators: tuple[str, ...] = ()
+
+    def __init__(self, params: VehicleParams, dt: float = DEFAULT_DT, weights=None,
+                 design: ArchitectureDesign | None = None):
+        self.params = params
+        self.dt = float(dt)
+        self.design = design or design_architecture(self.name, params, dt, weights)
+        self.K = {s: gain_row(d) for s, d in self.design.subsystems.items()}
+        self.zeta = np.zeros((0, len(self.integrators)))
+        self.last_flags: dict[str, np.ndarray] = {}
+        #: Inner-loop step mode: ``{"phi": rad}`` or ``{"theta": rad}`` replaces that outer-loop
+        #: output by a constant reference (the inner-loop step responses of Table 7.6).
+        self.inner_override: dict[str, float] = {}
+
+    def reset(self, estimate: StateEstimate, reference: np.ndarray) -> None:
+        """Zero every integrator for ``N = len(estimate.x)`` vehicles."""
+        n = np.asarray(estimate.x).shape[0]
+        self.zeta = np.zeros((n, len(self.integrators)))
+        self.last_flags = {}
+
+    def _z(self, name: str) -> np.ndarray:
+        return self.zeta[:, self.integrators.index(name)]
+
+    def _height_yaw(self, x, ref, rates):
+        """(5.1) and (5.3): thrust and yaw moment; returns ``(T, τψ, ζ̇_z, ζ̇_ψ)``."""
+        Kz, Kp = self.K["height"], self.K["yaw"]
+        T = -(Kz[0] * x[:, 2] + Kz[1] * x[:, 8] + Kz[2] * self._z("z")) + self.params.m * self.params.g
+        tau_psi = -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self._z("psi"))
+        return T, tau_psi, ref[:, 2] - x[:, 2], ref[:, 3] - x[:, 5]
+
+
+def _body_velocity(x: np.ndarray) -> np.ndarray:
+    """``ᴮv = ᴮR_I [ẋ, ẏ, ż]`` (u, v, w of eq. 3.34), shape (N, 3)."""
+    from quadlab.model.rotations import R_BI
+
+    return np.einsum("nij,nj->ni", R_BI(x[:, 3:6]), x[:, 6:9])
+
+
+class LQRSingleLoop(_LinearBase):
+    """``lqr-single``: eqs. (5.1)–(5.3), gains of Table 7.2."""
+
+    name = "lqr-single"
+    integrators = ("x", "y", "z", "psi")
+
+    def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
+        x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
+        rates = euler_rates(x)
+        vb = _body_velocity(x)
+        Kx, Ky = self.K["x"], self.K["y"]
+        # (5.2): position and integrator expressed in the heading frame, then each loop's gains.
+        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
+        zx, zy = heading_rotate(self._z("x"), self._z("y"), x[:, 5])
+        tau_theta = -(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * x[:, 4] + Kx[3] * rates[:, 1]
+                      + Kx[4] * zx)
+        tau_phi = -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * x[:, 3] + Ky[3] * rates[:, 0]
+                    + Ky[4] * zy)
+        T, tau_psi, dz, dpsi = self._height_yaw(x, ref, rates)
+        dzeta = np.column_stack([ref[:, 0] - x[:, 0], ref[:, 1] - x[:, 1], dz, dpsi])
+        self.zeta = self.zeta + self.dt * dzeta
+        return np.column_stack([T, tau_phi, tau_theta, tau_psi])
+
+
+class LQRCascade(_LinearBase):
+    """``lqr-cascade``: eqs. (5.10)–(5.11), gains of Tables 7.2, 7.5 and 7.8."""
+
+    name = "lqr-cascade"
+    integrators = ("x", "y", "z", "psi", "phi", "theta")
+
+    def attitude_references(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The outer loops (5.5), (5.8): ``(θ_ref, φ_ref)`` in rad, shape (N,) each."""
+        vb = _body_velocity(x)
+        Kx, Ky = self.K["x"], self.K["y"]
+        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
+        zx, zy = heading_rotate(self._z("x"), self._z("y"), x[:, 5])
+        return (-(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * zx),
+                -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * zy))
+
+    def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
+        x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
+        rates = euler_rates(x)
+        theta_ref, phi_ref = self.attitude_references(x)
+        theta_ref = np.full_like(theta_ref, self.inner_override.get("theta", theta_ref))
+        phi_ref = np.full_like(phi_ref, self.inner_override.get("phi", phi_ref))
+        Kf, Kt = self.K["roll"], self.K["pitch"]
+        tau_phi = -(Kf[0] * x[:, 3] + Kf[1] * rates[:, 0] + Kf[2] * self._z("phi"))
+        tau_theta = -(Kt[0] * x[:, 4] + Kt[1] * rates[:, 1] + Kt[2] * self._z("theta"))
+        T, tau_psi, dz, dpsi = self._height_yaw(x, ref, rates)
+        dzeta = np.column_stack([
+            ref[:, 0] - x[:, 0], ref[:, 1] - x[:, 1], dz, dpsi,
+            phi_ref - x[:, 3], theta_ref - x[:, 4],  # (5.11)
+        ])
+        self.zeta = self.zeta + self.dt * dzeta
+        return np.column_stack([T, tau_phi, tau_theta, tau_psi])

@@ -1,0 +1,197 @@
+"""Section 7.1: step responses of every subsystem on the full nonlinear closed loop.
+
+Each subsystem is stepped in turn with the true state fed back (Sections 7.1–7.2 study the
+controllers without sensors), the actuation chain and its saturation in the loop. Position and
+yaw steps go through the reference ``[x, y, z, ψ]``; inner-loop steps (roll, pitch, their
+rates) open the outer loop with the controller's ``inner_override`` and command the inner loop
+directly, as Tables 7.6, 7.12 and 7.21 do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from quadlab.analysis.step_metrics import step_metrics
+from quadlab.constants import DEFAULT_DT
+from quadlab.control.factory import make_controller
+from quadlab.model.params import VehicleParams
+from quadlab.sim.references import step_reference
+from quadlab.sim.result import SimResult
+from quadlab.sim.simulate import simulate
+from quadlab.studies.criteria import criteria_for
+
+__all__ = ["StepCase", "StepMetrics", "StepStudy", "STEP_CASES", "THESIS_STEP", "run_step_study"]
+
+
+@dataclass(frozen=True)
+class StepCase:
+    """How to step one subsystem: which signal, how far, for how long."""
+
+    subsystem: str
+    #: ``("ref", j)`` steps reference component j; ``("inner", key)`` overrides an inner loop.
+    channel: tuple[str, object]
+    amplitude: float
+    duration_s: float
+    unit: str
+
+
+_POS = 1.0  # m
+_YAW = 1.0  # rad
+_ATT = 0.1  # rad
+_RATE = 0.1  # rad/s
+
+_CASES = {
+    "height": StepCase("height", ("ref", 2), _POS, 12.0, "m"),
+    "x": StepCase("x", ("ref", 0), _POS, 12.0, "m"),
+    "y": StepCase("y", ("ref", 1), _POS, 12.0, "m"),
+    "yaw": StepCase("yaw", ("ref", 3), _YAW, 6.0, "rad"),
+    "roll": StepCase("roll", ("inner", "phi"), _ATT, 3.0, "rad"),
+    "pitch": StepCase("pitch", ("inner", "theta"), _ATT, 3.0, "rad"),
+    "roll-rate": StepCase("roll-rate", ("inner", "dphi"), _RATE, 2.0, "rad/s"),
+    "pitch-rate": StepCase("pitch-rate", ("inner", "dtheta"), _RATE, 2.0, "rad/s"),
+}
+
+#: Which subsystems each architecture's step study covers (as the thesis's tables do).
+STEP_CASES = {
+    "lqr-single": ("height", "x", "y", "yaw"),
+    "lqr-cascade": ("height", "yaw", "roll", "pitch", "x", "y"),
+    "fl-static": ("height", "roll", "pitch", "yaw", "x", "y"),
+    "fl-static-noint": ("height", "roll", "pitch", "yaw", "x", "y"),
+    "fl-dynamic": ("height", "yaw", "x", "y"),
+    "fl-cascade": ("roll-rate", "pitch-rate", "yaw", "height", "x", "y"),
+}
+
+# (overshoot %, settling time s, table). lqr-cascade reuses lqr-single's height and yaw (same
+# design, Table 7.3); fl-dynamic and fl-cascade reuse fl-static's yaw (Table 7.12). The thesis
+# prints no separate x/y steps for fl-dynamic and fl-cascade, nor a pitch-rate step.
+THESIS_STEP: dict[str, dict[str, tuple[float, float, str]]] = {
+    "lqr-single": {"height": (0.00, 5.62, "7.3"), "x": (0.00, 5.76, "7.3"),
+                   "y": (0.00, 5.78, "7.3"), "yaw": (0.00, 2.81, "7.3")},
+    "lqr-cascade": {"height": (0.00, 5.62, "7.3"), "yaw": (0.00, 2.81, "7.3"),
+                    "roll": (1.79, 0.63, "7.6"), "pitch": (1.79, 0.63, "7.6"),
+                    "x": (0.00, 5.72, "7.9"), "y": (0.00, 5.73, "7.9")},
+    "fl-static": {"height": (0.00, 4.32, "7.12"), "roll": (0.00, 0.73, "7.12"),
+                  "pitch": (0.00, 0.73, "7.12"), "yaw": (0.00, 0.81, "7.12"),
+                  "x": (1.80, 3.36, "7.15"), "y": (1.80, 3.36, "7.15")},
+    "fl-static-noint": {"height": (0.00, 4.36, "7.26"), "roll": (0.00, 0.68, "7.26"),
+                        "pitch": (0.00, 0.68, "7.26"), "yaw": (0.00, 0.83, "7.26"),
+                        "x": (1.82, 3.23, "7.26"), "y": (1.82, 3.23, "7.26")},
+    "fl-dynamic": {"height": (0.10, 3.74, "7.18"), "yaw": (0.00, 0.81, "7.12")},
+    "fl-cascade": {"roll-rate": (0.00, 0.43, "7.21"), "height": (0.47, 3.94, "7.24"),
+                   "yaw": (0.00, 0.81, "7.12")},
+}
+
+# Index into the recorded signals for each stepped output.
+_OUTPUT = {"height": 2, "x": 0, "y": 1, "yaw": 5, "roll": 3, "pitch": 4}
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """One subsystem's step response and whether it meets the Chapter 7 criteria."""
+
+    subsystem: str
+    amplitude: float
+    unit: str
+    overshoot_percent: float
+    settling_time_s: float | None
+    steady_state_error: float
+    thesis: dict | None
+    meets_criteria: bool
+    saturated_fraction: float
+    fallback: bool
+
+    def to_dict(self) -> dict:
+        return {
+            "amplitude": self.amplitude,
+            "unit": self.unit,
+            "overshoot_percent": self.overshoot_percent,
+            "settling_time_s": self.settling_time_s,
+            "steady_state_error": self.steady_state_error,
+            "thesis": self.thesis,
+            "meets_criteria": self.meets_criteria,
+            "saturated_fraction": self.saturated_fraction,
+            "fl_fallback": self.fallback,
+        }
+
+
+@dataclass(frozen=True)
+class StepStudy:
+    """All step responses of one architecture, with the runs behind them."""
+
+    architecture: str
+    metrics: dict[str, StepMetrics]
+    runs: dict[str, SimResult] = field(repr=False)
+
+    def to_dict(self) -> dict:
+        return {
+            "architecture": self.architecture,
+            "subsystems": {k: m.to_dict() for k, m in self.metrics.items()},
+        }
+
+
+def _output_signal(result: SimResult, case: StepCase) -> np.ndarray:
+    x = result.states[0]
+    if case.subsystem in _OUTPUT:
+        return x[:, _OUTPUT[case.subsystem]]
+    from quadlab.control._common import euler_rates
+
+    col = 0 if case.subsystem == "roll-rate" else 1
+    return euler_rates(x)[:, col]
+
+
+def run_step_case(architecture: str, case: StepCase, params: VehicleParams,
+                  dt: float = DEFAULT_DT, weights=None) -> tuple[StepMetrics, SimResult]:
+    """Simulate one step and measure it (2 % settling band, Chapter 7 criteria)."""
+    ctrl = make_controller(architecture, params, dt, weights)
+    target = np.zeros(4)
+    kind, key = case.channel
+    if kind == "ref":
+        target[key] = case.amplitude
+    else:
+        ctrl.inner_override = {key: case.amplitude}
+    res = simulate(ctrl, params, step_reference(target), case.duration_s)
+    y = _output_signal(res, case)
+    info = step_metrics(res.time, y, case.amplitude, initial=0.0)
+    crit = criteria_for(case.subsystem)
+    tail = res.time >= res.time[-1] - 0.5
+    sse = float(np.mean(case.amplitude - y[tail]))
+    ts = info.settling_time_s
+    ts = None if ts is None or not np.isfinite(ts) else float(ts)
+    meets = (
+        ts is not None
+        and ts < crit.settling_time_s
+        and info.overshoot_percent < crit.overshoot_percent
+        and abs(sse) <= crit.steady_state_fraction * abs(case.amplitude)
+        and not res.diverged.any()
+    )
+    th = THESIS_STEP.get(architecture, {}).get(case.subsystem)
+    thesis = None if th is None else {"overshoot_percent": th[0], "settling_time_s": th[1],
+                                      "table": th[2]}
+    flags = res.controller_flags.get("fl_fallback")
+    m = StepMetrics(
+        subsystem=case.subsystem,
+        amplitude=case.amplitude,
+        unit=case.unit,
+        overshoot_percent=float(info.overshoot_percent),
+        settling_time_s=ts,
+        steady_state_error=sse,
+        thesis=thesis,
+        meets_criteria=bool(meets),
+        saturated_fraction=float(res.saturated.any(axis=-1).mean()),
+        fallback=bool(flags is not None and np.any(flags)),
+    )
+    return m, res
+
+
+def run_step_study(architecture: str, params: VehicleParams | None = None,
+                   dt: float = DEFAULT_DT, weights=None) -> StepStudy:
+    """Every subsystem of :data:`STEP_CASES` for one architecture."""
+    if architecture not in STEP_CASES:
+        raise ValueError(f"unknown architecture {architecture!r}; allowed: {list(STEP_CASES)}")
+    params = VehicleParams.ardrone2() if params is None else params
+    metrics, runs = {}, {}
+    for sub in STEP_CASES[architecture]:
+        metrics[sub], runs[sub] = run_step_case(architecture, _CASES[sub], params, dt, weights)
+    return StepStudy(architecture, metrics, runs)
