@@ -7,7 +7,8 @@ import numpy as np
 from quadlab.control.base import StateEstimate
 from quadlab.control.designs import SubsystemDesign
 
-__all__ = ["euler_rates", "heading_rotate", "gain_row", "check_inputs"]
+__all__ = ["euler_rates", "heading_rotate", "heading_unrotate", "gain_row", "check_inputs",
+           "bumpless"]
 
 
 def euler_rates(x: np.ndarray) -> np.ndarray:
@@ -33,6 +34,24 @@ def heading_rotate(vx: np.ndarray, vy: np.ndarray, psi: np.ndarray):
     """
     c, s = np.cos(psi), np.sin(psi)
     return c * vx + s * vy, -s * vx + c * vy
+
+
+def heading_unrotate(bx: np.ndarray, by: np.ndarray, psi: np.ndarray):
+    """Inverse of :func:`heading_rotate`: ``Rz(ψ) v``."""
+    c, s = np.cos(psi), np.sin(psi)
+    return c * bx - s * by, s * bx + c * by
+
+
+def bumpless(K: np.ndarray, *signals: np.ndarray) -> np.ndarray:
+    """Integrator value that zeroes a loop's output ``−K̄ [s; ζ]`` at the given signals.
+
+    Used on ``reset`` so a controller started away from the origin (a vehicle hovering at 1 m,
+    a flight taken over mid-air) commands hover trim at its first step instead of a jump:
+    with the reference entering only through the integrator (Fig. 4.2), a zero integrator
+    would otherwise pull the vehicle towards the origin.
+    """
+    acc = sum(k * s for k, s in zip(K[:-1], signals, strict=True))
+    return -acc / K[-1]
 
 
 def gain_row(design: SubsystemDesign) -> np.ndarray:

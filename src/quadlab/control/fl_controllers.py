@@ -27,7 +27,14 @@ import numpy as np
 
 from quadlab.constants import DEFAULT_DT
 from quadlab.control import fl
-from quadlab.control._common import check_inputs, euler_rates, gain_row, heading_rotate
+from quadlab.control._common import (
+    bumpless,
+    check_inputs,
+    euler_rates,
+    gain_row,
+    heading_rotate,
+    heading_unrotate,
+)
 from quadlab.control.base import StateEstimate
 from quadlab.control.designs import design_architecture
 from quadlab.control.lqr_controllers import _body_velocity
@@ -63,9 +70,29 @@ class _FLBase:
 
     # -- state -------------------------------------------------------------------------
     def reset(self, estimate: StateEstimate, reference: np.ndarray) -> None:
-        n = np.asarray(estimate.x).shape[0]
+        """Set the compensator and integrators for ``N`` vehicles, bumplessly (see
+        :func:`~quadlab.control._common.bumpless`): at the initial state every loop commands
+        hover trim."""
+        x, _ = check_inputs(estimate, reference)
+        n = x.shape[0]
         self.zeta = np.zeros((n, len(self.integrators)))
         self.last_flags = {"fl_fallback": np.zeros(n, dtype=bool)}
+        self._reset_state(x, euler_rates(np.where(self._unsafe(x)[:, None], 0.0, x)))
+
+    def _reset_state(self, x: np.ndarray, rates: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _set(self, name: str, value: np.ndarray) -> None:
+        self.zeta[:, self.integrators.index(name)] = value
+
+    def _reset_outer_xy(self, x: np.ndarray) -> None:
+        vb = _body_velocity(x)
+        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
+        zx = bumpless(self.K["x"], px, vb[:, 0])
+        zy = bumpless(self.K["y"], py, vb[:, 1])
+        ix, iy = heading_unrotate(zx, zy, x[:, 5])
+        self._set("x", ix)
+        self._set("y", iy)
 
     def _z(self, name: str) -> np.ndarray:
         return self.zeta[:, self.integrators.index(name)]
@@ -110,6 +137,15 @@ class FLStatic(_FLBase):
     name = "fl-static"
     integrators = ("x", "y", "z", "phi", "theta", "psi")
     integral = True
+
+    def _reset_state(self, x, rates):
+        if not self.integral:
+            return
+        self._reset_outer_xy(x)
+        self._set("z", bumpless(self.K["height"], x[:, 2], x[:, 8]))
+        self._set("phi", bumpless(self.K["roll"], x[:, 3], rates[:, 0]))
+        self._set("theta", bumpless(self.K["pitch"], x[:, 4], rates[:, 1]))
+        self._set("psi", bumpless(self.K["yaw"], x[:, 5], rates[:, 2]))
 
     def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
         x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
@@ -179,11 +215,16 @@ class FLDynamic(_FLBase):
     name = "fl-dynamic"
     integrators = ("x", "y", "z", "psi")
 
-    def reset(self, estimate: StateEstimate, reference: np.ndarray) -> None:
-        super().reset(estimate, reference)
-        n = self.zeta.shape[0]
+    def _reset_state(self, x, rates):
+        n = x.shape[0]
         self.eps = np.full(n, self.params.m * self.params.g)
         self.chi = np.zeros(n)
+        xe = np.column_stack([x[:, :9], self.eps, self.chi, x[:, 9:]])
+        acc, jerk = self._acc_jerk(StateEstimate(x), xe)
+        Kh = self.K["height"]
+        for i, name in enumerate(("x", "y", "z")):
+            self._set(name, bumpless(Kh, x[:, i], x[:, 6 + i], acc[:, i], jerk[:, i]))
+        self._set("psi", bumpless(self.K["yaw"], x[:, 5], rates[:, 2]))
 
     def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
         x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
@@ -235,9 +276,15 @@ class FLCascade(_FLBase):
     name = "fl-cascade"
     integrators = ("x", "y", "z", "dphi", "dtheta", "psi")
 
-    def reset(self, estimate: StateEstimate, reference: np.ndarray) -> None:
-        super().reset(estimate, reference)
-        self.eps = np.full(self.zeta.shape[0], self.params.m * self.params.g)
+    def _reset_state(self, x, rates):
+        self.eps = np.full(x.shape[0], self.params.m * self.params.g)
+        acc = _model_acceleration(x, self.eps, self.params)
+        Kh = self.K["height"]
+        for i, name in enumerate(("x", "y", "z")):
+            self._set(name, bumpless(Kh, x[:, i], x[:, 6 + i], acc[:, i]))
+        self._set("dphi", bumpless(self.K["roll-rate"], rates[:, 0]))
+        self._set("dtheta", bumpless(self.K["pitch-rate"], rates[:, 1]))
+        self._set("psi", bumpless(self.K["yaw"], x[:, 5], rates[:, 2]))
 
     def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
         x, ref = check_inputs(estimate, reference, self.zeta.shape[0])

@@ -15,7 +15,14 @@ from __future__ import annotations
 import numpy as np
 
 from quadlab.constants import DEFAULT_DT
-from quadlab.control._common import check_inputs, euler_rates, gain_row, heading_rotate
+from quadlab.control._common import (
+    bumpless,
+    check_inputs,
+    euler_rates,
+    gain_row,
+    heading_rotate,
+    heading_unrotate,
+)
 from quadlab.control.base import StateEstimate
 from quadlab.control.designs import ArchitectureDesign, design_architecture
 from quadlab.model.params import VehicleParams
@@ -42,10 +49,25 @@ class _LinearBase:
         self.inner_override: dict[str, float] = {}
 
     def reset(self, estimate: StateEstimate, reference: np.ndarray) -> None:
-        """Zero every integrator for ``N = len(estimate.x)`` vehicles."""
-        n = np.asarray(estimate.x).shape[0]
-        self.zeta = np.zeros((n, len(self.integrators)))
+        """Set the integrators for ``N = len(estimate.x)`` vehicles, bumplessly.
+
+        Each integrator starts where its loop commands hover trim at the initial state
+        (:func:`~quadlab.control._common.bumpless`); at rest at the origin that is zero.
+        """
+        x, _ = check_inputs(estimate, reference)
+        self.zeta = np.zeros((x.shape[0], len(self.integrators)))
         self.last_flags = {}
+        rates = euler_rates(x)
+        Kz, Kp = self.K["height"], self.K["yaw"]
+        self._set("z", bumpless(Kz, x[:, 2], x[:, 8]))
+        self._set("psi", bumpless(Kp, x[:, 5], rates[:, 2]))
+        self._reset_xy(x, rates)
+
+    def _set(self, name: str, value: np.ndarray) -> None:
+        self.zeta[:, self.integrators.index(name)] = value
+
+    def _reset_xy(self, x: np.ndarray, rates: np.ndarray) -> None:
+        raise NotImplementedError
 
     def _z(self, name: str) -> np.ndarray:
         return self.zeta[:, self.integrators.index(name)]
@@ -71,6 +93,15 @@ class LQRSingleLoop(_LinearBase):
     name = "lqr-single"
     integrators = ("x", "y", "z", "psi")
 
+    def _reset_xy(self, x, rates):
+        vb = _body_velocity(x)
+        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
+        zx = bumpless(self.K["x"], px, vb[:, 0], x[:, 4], rates[:, 1])
+        zy = bumpless(self.K["y"], py, vb[:, 1], x[:, 3], rates[:, 0])
+        ix, iy = heading_unrotate(zx, zy, x[:, 5])
+        self._set("x", ix)
+        self._set("y", iy)
+
     def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
         x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
         rates = euler_rates(x)
@@ -94,6 +125,17 @@ class LQRCascade(_LinearBase):
 
     name = "lqr-cascade"
     integrators = ("x", "y", "z", "psi", "phi", "theta")
+
+    def _reset_xy(self, x, rates):
+        vb = _body_velocity(x)
+        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
+        zx = bumpless(self.K["x"], px, vb[:, 0])
+        zy = bumpless(self.K["y"], py, vb[:, 1])
+        ix, iy = heading_unrotate(zx, zy, x[:, 5])
+        self._set("x", ix)
+        self._set("y", iy)
+        self._set("phi", bumpless(self.K["roll"], x[:, 3], rates[:, 0]))
+        self._set("theta", bumpless(self.K["pitch"], x[:, 4], rates[:, 1]))
 
     def attitude_references(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The outer loops (5.5), (5.8): ``(θ_ref, φ_ref)`` in rad, shape (N,) each."""

@@ -96,7 +96,10 @@ h1 {
 }
 .meta .k { font-weight: 600; color: var(--fg); margin-right: .35rem; }
 
-.cards { display: grid; grid-template-columns: minmax(0, 1.35fr) minmax(0, 1fr); gap: 1.25rem; }
+.cards {
+  display: grid; grid-template-columns: minmax(0, 1.35fr) minmax(0, 1fr); gap: 1.25rem;
+  align-items: start;
+}
 .cards.single { grid-template-columns: minmax(0, 1fr); }
 .card {
   background: var(--surface); border: 1px solid var(--rule); border-radius: 10px;
@@ -141,13 +144,19 @@ section.report-section > p { max-width: 74ch; margin: 0 0 .9rem; }
 
 .table-block { margin: 1.4rem 0 1.6rem; scroll-margin-top: 1rem; }
 .table-wrap {
-  overflow-x: auto; background: var(--surface); border: 1px solid var(--rule);
-  border-radius: 8px; box-shadow: var(--shadow);
+  display: inline-block; max-width: 100%; overflow-x: auto; vertical-align: top;
+  background: var(--surface); border: 1px solid var(--rule); border-radius: 8px;
+  box-shadow: var(--shadow);
 }
 .caption, figcaption { font-size: .88rem; color: var(--muted); margin: 0 0 .45rem; }
 .caption .label, figcaption .label { font-weight: 650; color: var(--fg); margin-right: .35rem; }
-table { border-collapse: collapse; width: 100%; font-size: .9rem; }
-th, td { padding: .42rem .8rem; border-bottom: 1px solid var(--rule); vertical-align: baseline; }
+table { border-collapse: collapse; font-size: .9rem; }
+th, td {
+  padding: .42rem 1.1rem .42rem .9rem; border-bottom: 1px solid var(--rule);
+  vertical-align: baseline; position: relative;
+}
+th:first-child, td:first-child { padding-left: 1rem; }
+td.num, th.num { padding-left: 1.6rem; }
 tbody tr:last-child td { border-bottom: 0; }
 tbody tr:nth-child(even) td { background: var(--zebra); }
 thead th {
@@ -164,7 +173,8 @@ td.hl-warn { background: var(--warn-bg) !important; color: var(--warn-fg);
   box-shadow: inset 3px 0 0 var(--warn-rule); }
 td.hl-good { background: var(--good-bg) !important; color: var(--good-fg); }
 td.hl-bad { background: var(--bad-bg) !important; color: var(--bad-fg); }
-td sup.mark { font-size: .7em; font-weight: 650; margin-left: .15em; }
+/* The marker sits in the right padding so that highlighted numbers stay decimal-aligned. */
+td sup.mark { position: absolute; right: .3rem; top: .35rem; font-size: .68em; font-weight: 650; }
 .notes { list-style: none; margin: .5rem 0 0; padding: 0; font-size: .82rem; color: var(--muted); }
 .notes li { display: inline-flex; align-items: baseline; gap: .35rem; margin-right: 1.2rem; }
 .notes .swatch {

@@ -429,10 +429,15 @@ class _Outcome:
 
 
 def _execute(unit: WorkUnit) -> _Outcome:
-    """Run one unit, catching ordinary exceptions (runs in the worker process)."""
+    """Run one unit, catching ordinary exceptions (runs in the worker process).
+
+    A caught exception is reported, not retried: the same inputs and seed would raise again.
+    ``SystemExit`` counts as one: a unit that calls ``sys.exit()`` has failed, and must neither end
+    an in-process study nor escape a pool's future.
+    """
     try:
         value = unit.run()
-    except Exception as exc:  # reported, not retried: the same inputs would raise again
+    except (Exception, SystemExit) as exc:
         return _Outcome(
             unit.unit_id,
             ok=False,

@@ -450,15 +450,20 @@ def check_figure_labels(fig: Figure, *, name: str = "figure") -> None:
 def render_png(plot: Plot) -> bytes:
     """Check the labels of ``plot.figure`` and render it to PNG bytes with the Agg canvas.
 
-    The figure's own canvas is restored afterwards. PNG metadata carries no software version, so
-    the same figure gives the same bytes on any machine with the same Matplotlib and fonts.
+    The figure's own canvas is restored afterwards. PNG metadata carries no software version, and
+    the layout is settled before drawing, so rendering is repeatable: the same figure gives the same
+    bytes every time, on any machine with the same Matplotlib and fonts.
     """
     fig = plot.figure
     check_figure_labels(fig, name=f"figure {plot.figure_id!r}")
     previous = fig.canvas
     buf = io.BytesIO()
     try:
-        FigureCanvasAgg(fig).print_png(buf, dpi=plot.dpi, metadata={"Software": None})
+        canvas = FigureCanvasAgg(fig)
+        # One layout pass first: constrained layout settles on the second draw, and without this
+        # the first render of a figure would differ from every later one.
+        fig.draw_without_rendering()
+        canvas.print_figure(buf, format="png", dpi=plot.dpi, metadata={"Software": None})
     finally:
         fig.set_canvas(previous)
     return buf.getvalue()

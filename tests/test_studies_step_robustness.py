@@ -1,0 +1,83 @@
+"""Step and robustness studies (Sections 7.1, 7.2) on the nonlinear closed loop."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from quadlab.cli import app
+from quadlab.control.factory import make_controller
+from quadlab.model import VehicleParams
+from quadlab.sim.references import robustness_reference
+from quadlab.sim.simulate import simulate
+from quadlab.studies.robustness import grid_plant, run_robustness
+from quadlab.studies.step import run_step_study
+
+P = VehicleParams.ardrone2()
+
+
+def test_lqr_single_step_study_reproduces_table_7_3():
+    s = run_step_study("lqr-single")
+    for sub, m in s.metrics.items():
+        assert m.meets_criteria, sub
+        th = m.thesis["settling_time_s"]
+        assert abs(m.settling_time_s - th) <= 0.15 * th, (sub, m.settling_time_s, th)
+        assert m.overshoot_percent < 2.0
+
+
+def test_lqr_cascade_inner_loop_steps_table_7_6():
+    s = run_step_study("lqr-cascade")
+    for sub in ("roll", "pitch"):
+        m = s.metrics[sub]
+        assert m.settling_time_s == pytest.approx(0.63, abs=0.03)
+        assert m.overshoot_percent == pytest.approx(1.79, abs=0.15)
+
+
+def test_robustness_grid_is_one_batch_and_matches_vehicle_by_vehicle():
+    ms, js = (0.5, 1.5), (0.25, 1.0, 4.0)
+    plant = grid_plant(P, ms, js)
+    ref = robustness_reference()
+    batch = simulate(make_controller("lqr-cascade", P), plant, ref, 6.0)
+    assert batch.n_vehicles == 6
+    for k in range(6):
+        single = simulate(make_controller("lqr-cascade", P), plant[k], ref, 6.0)
+        np.testing.assert_allclose(batch.states[k], single.states[0], rtol=1e-9, atol=1e-9)
+
+
+def test_lqr_cascade_robustness_conclusions():
+    r = run_robustness("lqr-cascade", mass_scales=(1.0,), inertia_scales=(0.25, 0.5, 1.0, 2.0))
+    beh = [c["behaviour"] for c in r.cells]
+    # Section 7.2: meets the criteria at ±50 % inertia, oscillatory at inertia ×0.25.
+    assert beh[0] == "oscillatory"
+    assert all(c["meets_criteria"] for c in r.cells[1:])
+
+
+def test_robustness_cli_json(tmp_path):
+    res = CliRunner().invoke(app, ["robustness", "-a", "lqr-single", "--mass-scale", "1",
+                                   "--inertia-scale", "1,2", "--json", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["architecture"] == "lqr-single" and len(out["cells"]) == 2
+    c = out["cells"][0]
+    assert set(c["axes"]) == {"x", "y", "height", "yaw"}
+    assert c["stable"] and c["meets_criteria"]
+    assert (tmp_path / "robustness-map-lqr-single.png").stat().st_size > 1000
+
+
+def test_robustness_cli_rejects_bad_scales():
+    res = CliRunner().invoke(app, ["robustness", "-a", "lqr-single", "--mass-scale", "0,1"])
+    assert res.exit_code == 2 and "--mass-scale must be finite numbers > 0" in res.output
+
+
+def test_step_cli_json_schema(tmp_path):
+    res = CliRunner().invoke(app, ["step", "-a", "lqr-cascade", "--json", "--out", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    assert out["architecture"] == "lqr-cascade"
+    roll = out["subsystems"]["roll"]
+    for key in ("amplitude", "overshoot_percent", "settling_time_s", "steady_state_error",
+                "thesis", "meets_criteria"):
+        assert key in roll
+    assert roll["thesis"]["settling_time_s"] == 0.63
+    assert (tmp_path / "step-lqr-cascade.png").exists()
