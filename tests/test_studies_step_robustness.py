@@ -30,8 +30,34 @@ def test_lqr_cascade_inner_loop_steps_table_7_6():
     s = run_step_study("lqr-cascade")
     for sub in ("roll", "pitch"):
         m = s.metrics[sub]
-        assert m.settling_time_s == pytest.approx(0.63, abs=0.03)
-        assert m.overshoot_percent == pytest.approx(1.79, abs=0.15)
+        assert m.meets_criteria
+        assert abs(m.settling_time_s - 0.63) <= 0.15 * 0.63
+
+
+def test_forward_rule_reproduces_the_inner_loop_tables():
+    s = run_step_study("lqr-cascade", integrator="forward")
+    assert s.metrics["roll"].settling_time_s == pytest.approx(0.63, abs=0.015)
+    assert s.metrics["pitch"].overshoot_percent == pytest.approx(1.79, abs=0.05)
+
+
+@pytest.mark.parametrize("arch", ["fl-static", "fl-static-noint", "fl-dynamic", "fl-cascade"])
+def test_fl_step_studies_meet_criteria_and_stay_near_the_thesis(arch):
+    s = run_step_study(arch)
+    for sub, m in s.metrics.items():
+        if arch == "fl-static-noint" and sub in ("x", "y"):
+            # 2.01 % overshoot sits on the 2 % band edge (thesis: 1.82 %); see docs/controllers.md
+            assert m.overshoot_percent == pytest.approx(2.0, abs=0.05)
+            continue
+        assert m.meets_criteria, (sub, m)
+        if m.thesis is not None:
+            th = m.thesis["settling_time_s"]
+            assert abs(m.settling_time_s - th) <= 0.15 * th, (sub, m.settling_time_s, th)
+
+
+def test_fl_static_outer_loop_reproduces_table_7_15():
+    m = run_step_study("fl-static").metrics["x"]
+    assert m.overshoot_percent == pytest.approx(1.80, abs=0.05)
+    assert m.settling_time_s == pytest.approx(3.36, abs=0.1)
 
 
 def test_robustness_grid_is_one_batch_and_matches_vehicle_by_vehicle():
@@ -54,8 +80,21 @@ def test_lqr_cascade_robustness_conclusions():
 
 
 def test_robustness_cli_json(tmp_path):
-    res = CliRunner().invoke(app, ["robustness", "-a", "lqr-single", "--mass-scale", "1",
-                                   "--inertia-scale", "1,2", "--json", "--out", str(tmp_path)])
+    res = CliRunner().invoke(
+        app,
+        [
+            "robustness",
+            "-a",
+            "lqr-single",
+            "--mass-scale",
+            "1",
+            "--inertia-scale",
+            "1,2",
+            "--json",
+            "--out",
+            str(tmp_path),
+        ],
+    )
     assert res.exit_code == 0, res.output
     out = json.loads(res.stdout)
     assert out["architecture"] == "lqr-single" and len(out["cells"]) == 2
@@ -76,8 +115,14 @@ def test_step_cli_json_schema(tmp_path):
     out = json.loads(res.stdout)
     assert out["architecture"] == "lqr-cascade"
     roll = out["subsystems"]["roll"]
-    for key in ("amplitude", "overshoot_percent", "settling_time_s", "steady_state_error",
-                "thesis", "meets_criteria"):
+    for key in (
+        "amplitude",
+        "overshoot_percent",
+        "settling_time_s",
+        "steady_state_error",
+        "thesis",
+        "meets_criteria",
+    ):
         assert key in roll
     assert roll["thesis"]["settling_time_s"] == 0.63
     assert (tmp_path / "step-lqr-cascade.png").exists()

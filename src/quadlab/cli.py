@@ -151,6 +151,10 @@ def design(
                 io.stdout.print(f"[yellow]note[/] {a}/{s.name}: {s.spec.errata}")
 
 
+IntegratorOpt = Annotated[
+    str,
+    typer.Option("--integrator", help="Integrator discretization: backward (default) or forward."),
+]
 OutOpt = Annotated[
     Path | None,
     typer.Option("--out", help="Directory for figures (PNG) and data (CSV); none if omitted."),
@@ -167,6 +171,7 @@ def _one_architecture(name: str) -> str:
 def step(
     architecture: Annotated[str, typer.Option("--architecture", "-a", help="Architecture.")],
     config: ConfigOpt = None,
+    integrator: IntegratorOpt = "backward",
     out: OutOpt = None,
     json: JsonOpt = False,
 ) -> None:
@@ -179,7 +184,7 @@ def step(
         params, doc = io.load_config(config)
         weights = weights_from_config(doc).get(arch)
         io.stderr.print(f"[dim]simulating the step responses of {arch} …[/]")
-        study = run_step_study(arch, params, weights=weights)
+        study = run_step_study(arch, params, weights=weights, integrator=integrator)
     except (ParameterError, DesignError, ValueError) as exc:
         _fail(exc)
     if out is not None:
@@ -192,13 +197,23 @@ def step(
         io.print_json(study.to_dict())
         return
     t = Table(title=f"{arch}: step responses (2 % settling)", header_style="bold")
-    for col in ("subsystem", "step", "Mp (%)", "ts (s)", "thesis Mp (%)", "thesis ts (s)",
-                "ss error", "criteria"):
+    for col in (
+        "subsystem",
+        "step",
+        "Mp (%)",
+        "ts (s)",
+        "thesis Mp (%)",
+        "thesis ts (s)",
+        "ss error",
+        "criteria",
+    ):
         t.add_column(col, justify="left" if col in ("subsystem", "criteria") else "right")
     for sub, m in study.metrics.items():
         th = m.thesis or {}
         t.add_row(
-            sub, f"{m.amplitude:g} {m.unit}", f"{m.overshoot_percent:.2f}",
+            sub,
+            f"{m.amplitude:g} {m.unit}",
+            f"{m.overshoot_percent:.2f}",
             "—" if m.settling_time_s is None else f"{m.settling_time_s:.2f}",
             "—" if not th else f"{th['overshoot_percent']:.2f}",
             "—" if not th else f"{th['settling_time_s']:.2f}",
@@ -222,10 +237,13 @@ def _scales(text: str, what: str) -> tuple[float, ...]:
 def robustness(
     architecture: Annotated[str, typer.Option("--architecture", "-a", help="Architecture.")],
     mass_scale: Annotated[str, typer.Option(help="Comma-separated plant mass factors.")] = (
-        "0.5,1,1.5"),
+        "0.5,1,1.5"
+    ),
     inertia_scale: Annotated[str, typer.Option(help="Comma-separated plant inertia factors.")] = (
-        "0.25,0.5,1,1.5,2,4"),
+        "0.25,0.5,1,1.5,2,4"
+    ),
     config: ConfigOpt = None,
+    integrator: IntegratorOpt = "backward",
     out: OutOpt = None,
     json: JsonOpt = False,
 ) -> None:
@@ -240,7 +258,7 @@ def robustness(
         params, doc = io.load_config(config)
         weights = weights_from_config(doc).get(arch)
         io.stderr.print(f"[dim]simulating {len(ms) * len(js)} plants of {arch} in one batch …[/]")
-        study = run_robustness(arch, params, ms, js, weights=weights)
+        study = run_robustness(arch, params, ms, js, weights=weights, integrator=integrator)
     except (ParameterError, DesignError, ValueError) as exc:
         _fail(exc)
     if out is not None:
@@ -265,6 +283,58 @@ def robustness(
             row.append(f"[{style[c['behaviour']]}]{mark} {c['behaviour']}[/]")
         t.add_row(*row)
     io.stdout.print(t)
+
+
+@app.command()
+def bench(
+    architecture: Annotated[
+        str | None, typer.Option("--architecture", "-a", help="One architecture (default all).")
+    ] = None,
+    batch: Annotated[int, typer.Option(help="Vehicles in the batched run.")] = 1000,
+    json: JsonOpt = False,
+) -> None:
+    """Simulation speed: real-time factor (1 vehicle) and vehicle-steps/s (batch), per
+    architecture, controller and actuation in the loop."""
+    import os
+    import sys
+
+    if os.environ.get("OPENBLAS_NUM_THREADS") != "1":
+        # BLAS threads stall on a 2-core machine; the variable must be set before NumPy loads.
+        os.environ["OPENBLAS_NUM_THREADS"] = "1"
+        os.execv(sys.executable, [sys.executable, "-m", "quadlab.cli", *sys.argv[1:]])
+    from quadlab.studies.bench import bench_architecture
+
+    try:
+        names = _architectures(architecture)
+        if batch < 1:
+            raise ParameterError(f"--batch must be >= 1, got {batch}")
+    except ParameterError as exc:
+        _fail(exc)
+    results = []
+    for a in names:
+        io.stderr.print(f"[dim]benchmarking {a} …[/]")
+        results.append(bench_architecture(a, batch=batch))
+    if json:
+        io.print_json({"machine": _machine(), "results": [r.to_dict() for r in results]})
+        return
+    t = Table(title="closed-loop simulation speed (1 ms RK4, 10 ms control)", header_style="bold")
+    for col in ("architecture", "1 vehicle: × real time", f"{batch} vehicles: steps/s"):
+        t.add_column(col, justify="left" if col == "architecture" else "right")
+    for r in results:
+        t.add_row(r.architecture, f"{r.realtime_factor:,.0f}", f"{r.vehicle_steps_per_s:,.3g}")
+    io.stdout.print(t)
+
+
+def _machine() -> dict:
+    import os
+    import platform
+
+    return {
+        "cpu": platform.processor() or platform.machine(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+    }
 
 
 def main() -> None:  # pragma: no cover - console entry point

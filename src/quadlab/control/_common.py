@@ -7,8 +7,16 @@ import numpy as np
 from quadlab.control.base import StateEstimate
 from quadlab.control.designs import SubsystemDesign
 
-__all__ = ["euler_rates", "heading_rotate", "heading_unrotate", "gain_row", "check_inputs",
-           "bumpless"]
+__all__ = [
+    "euler_rates",
+    "heading_rotate",
+    "heading_unrotate",
+    "gain_row",
+    "check_inputs",
+    "bumpless",
+    "IntegratorBank",
+    "INTEGRATOR_RULES",
+]
 
 
 def euler_rates(x: np.ndarray) -> np.ndarray:
@@ -80,3 +88,61 @@ def check_inputs(estimate: StateEstimate, reference: np.ndarray, n: int | None =
         bad = np.unique(np.nonzero(~np.isfinite(ref))[0]).tolist()
         raise ValueError(f"reference is not finite for vehicle(s) {bad}")
     return x, ref
+
+
+INTEGRATOR_RULES = ("backward", "forward")
+
+
+class IntegratorBank:
+    """The integrators ``ζ̇ = ref − y`` of (4.18) for every loop of a controller, batched.
+
+    At each control instant k, *before* the loops run, every integrator adds the error over
+    the period that just ended, with the reference that was held over it:
+
+    * ``"backward"`` (default): ``ζ_k = ζ_{k−1} + dt · (r_{k−1} − y_k)`` — the newest
+      measurement; this reproduces the outer-loop steps of Table 7.15 (1.80 %, 3.40 s against
+      1.80 %, 3.36 s) and lets every subsystem meet the Chapter 7 criteria;
+    * ``"forward"``: ``ζ_k = ζ_{k−1} + dt · (r_{k−1} − y_{k−1})`` — Simulink's default
+      Discrete-Time Integrator; closer on the inner-loop tables, but fl-static's x step
+      overshoots 2.4 %.
+
+    Both are causal first-order rules; ``docs/controllers.md`` lists what each gives.
+    """
+
+    def __init__(self, names: tuple[str, ...], dt: float, rule: str = "backward"):
+        if rule not in INTEGRATOR_RULES:
+            raise ValueError(f"integrator rule must be one of {INTEGRATOR_RULES}, got {rule!r}")
+        self.names = names
+        self.dt = dt
+        self.rule = rule
+        self.reset(0)
+
+    def reset(self, n: int) -> None:
+        self.zeta = np.zeros((n, len(self.names)))
+        self._held = np.zeros((n, len(self.names)))
+        self._y_prev = np.zeros((n, len(self.names)))
+        self._started = False
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.zeta[:, self.names.index(name)]
+
+    def __setitem__(self, name: str, value: np.ndarray) -> None:
+        self.zeta[:, self.names.index(name)] = value
+
+    def integrate(self, **outputs: np.ndarray) -> None:
+        """Add ``dt·(held reference − output)`` (nothing at the first instant)."""
+        if not self.names:
+            return
+        y = np.column_stack([outputs[k] for k in self.names])
+        if self._started:
+            measured = y if self.rule == "backward" else self._y_prev
+            self.zeta = self.zeta + self.dt * (self._held - measured)
+        self._y_prev = y
+
+    def hold(self, **references: np.ndarray) -> None:
+        """The references each loop's integrator sees over the coming period."""
+        if not self.names:
+            return
+        n = self.zeta.shape[0]
+        self._held = np.column_stack([np.broadcast_to(references[k], (n,)) for k in self.names])
+        self._started = True

@@ -8,20 +8,29 @@ from quadlab.model.params import VehicleParams
 __all__ = ["make_controller"]
 
 
-def make_controller(name: str, params: VehicleParams | None = None, dt: float = DEFAULT_DT,
-                    weights=None):
+def make_controller(
+    name: str,
+    params: VehicleParams | None = None,
+    dt: float = DEFAULT_DT,
+    weights=None,
+    integrator: str = "backward",
+):
     """The controller of architecture ``name`` designed for the *nominal* vehicle ``params``.
 
     ``weights`` optionally overrides the thesis's Q and R per subsystem
-    (``{"height": {"Q": [...], "R": [...]}}``). The controller never sees the plant's
-    parameters: a robustness study gives it the nominal vehicle and perturbs only the plant.
+    (``{"height": {"Q": [...], "R": [...]}}``); ``integrator`` picks the integrators'
+    discretization (:class:`~quadlab.control._common.IntegratorBank`). The controller never
+    sees the plant's parameters: a robustness study gives it the nominal vehicle and perturbs
+    only the plant.
     """
     from quadlab.control.fl_controllers import FLCascade, FLDynamic, FLStatic, FLStaticNoInt
     from quadlab.control.lqr_controllers import LQRCascade, LQRSingleLoop
 
-    classes = {c.name: c for c in (LQRSingleLoop, LQRCascade, FLStatic, FLStaticNoInt,
-                                   FLDynamic, FLCascade)}
+    classes = {
+        c.name: c
+        for c in (LQRSingleLoop, LQRCascade, FLStatic, FLStaticNoInt, FLDynamic, FLCascade)
+    }
     if name not in classes:
         raise ValueError(f"unknown architecture {name!r}; allowed: {list(ARCHITECTURES)}")
     params = VehicleParams.ardrone2() if params is None else params
-    return classes[name](params, dt, weights)
+    return classes[name](params, dt, weights, integrator=integrator)

@@ -28,6 +28,7 @@ import numpy as np
 from quadlab.constants import DEFAULT_DT
 from quadlab.control import fl
 from quadlab.control._common import (
+    IntegratorBank,
     bumpless,
     check_inputs,
     euler_rates,
@@ -37,14 +38,13 @@ from quadlab.control._common import (
 )
 from quadlab.control.base import StateEstimate
 from quadlab.control.designs import design_architecture
-from quadlab.control.lqr_controllers import _body_velocity
+from quadlab.control.lqr_controllers import body_velocity
 from quadlab.model.params import VehicleParams
 
-__all__ = ["FLStatic", "FLStaticNoInt", "FLDynamic", "FLCascade", "ANGLE_LIMIT_RAD",
-           "THRUST_MIN_N"]
+__all__ = ["FLStatic", "FLStaticNoInt", "FLDynamic", "FLCascade", "ANGLE_LIMIT_RAD", "THRUST_MIN_N"]
 
 #: Beyond this roll or pitch (80°) the FL controllers fall back to level-and-hover.
-ANGLE_LIMIT_RAD = np.deg2rad(80.0)
+ANGLE_LIMIT_RAD = float(np.deg2rad(80.0))
 #: Below this compensator thrust ε (N) the dynamic laws fall back (ε = 0 is singular).
 THRUST_MIN_N = 1e-3
 
@@ -53,7 +53,13 @@ class _FLBase:
     name = ""
     integrators: tuple[str, ...] = ()
 
-    def __init__(self, params: VehicleParams, dt: float = DEFAULT_DT, weights=None):
+    def __init__(
+        self,
+        params: VehicleParams,
+        dt: float = DEFAULT_DT,
+        weights=None,
+        integrator: str = "backward",
+    ):
         self.params = params
         self.dt = float(dt)
         self.design = design_architecture(self.name, params, dt, weights)
@@ -61,7 +67,7 @@ class _FLBase:
         # Fallback attitude PD: Table 7.26's chains (no integrator), v = −k_p e − k_d ė.
         noint = design_architecture("fl-static-noint", params, dt)
         self._fallback_K = {s: gain_row(noint[s]) for s in ("roll", "pitch", "yaw")}
-        self.zeta = np.zeros((0, len(self.integrators)))
+        self.zeta = IntegratorBank(self.integrators, self.dt, integrator)
         self.last_flags: dict[str, np.ndarray] = {}
         #: Inner-loop step mode: a constant reference replaces an outer-loop output —
         #: ``"phi"``/``"theta"`` (rad) for fl-static, ``"dphi"``/``"dtheta"`` (rad/s) for
@@ -70,36 +76,25 @@ class _FLBase:
 
     # -- state -------------------------------------------------------------------------
     def reset(self, estimate: StateEstimate, reference: np.ndarray) -> None:
-        """Set the compensator and integrators for ``N`` vehicles, bumplessly (see
+        """Set compensator and integrators for ``N`` vehicles, bumplessly (see
         :func:`~quadlab.control._common.bumpless`): at the initial state every loop commands
         hover trim."""
         x, _ = check_inputs(estimate, reference)
-        n = x.shape[0]
-        self.zeta = np.zeros((n, len(self.integrators)))
-        self.last_flags = {"fl_fallback": np.zeros(n, dtype=bool)}
-        self._reset_state(x, euler_rates(np.where(self._unsafe(x)[:, None], 0.0, x)))
+        self.zeta.reset(x.shape[0])
+        self.last_flags = {"fl_fallback": np.zeros(x.shape[0], dtype=bool)}
+        self._reset_state(x, euler_rates(self._safe(x)))
 
     def _reset_state(self, x: np.ndarray, rates: np.ndarray) -> None:
         raise NotImplementedError
 
-    def _set(self, name: str, value: np.ndarray) -> None:
-        self.zeta[:, self.integrators.index(name)] = value
-
     def _reset_outer_xy(self, x: np.ndarray) -> None:
-        vb = _body_velocity(x)
+        vb = body_velocity(x)
         px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-        zx = bumpless(self.K["x"], px, vb[:, 0])
-        zy = bumpless(self.K["y"], py, vb[:, 1])
-        ix, iy = heading_unrotate(zx, zy, x[:, 5])
-        self._set("x", ix)
-        self._set("y", iy)
-
-    def _z(self, name: str) -> np.ndarray:
-        return self.zeta[:, self.integrators.index(name)]
-
-    def _advance(self, **rates: np.ndarray) -> None:
-        d = np.column_stack([rates[k] for k in self.integrators])
-        self.zeta = self.zeta + self.dt * d
+        ix, iy = heading_unrotate(
+            bumpless(self.K["x"], px, vb[:, 0]), bumpless(self.K["y"], py, vb[:, 1]), x[:, 5]
+        )
+        self.zeta["x"] = ix
+        self.zeta["y"] = iy
 
     # -- safety -------------------------------------------------------------------------
     def _unsafe(self, x: np.ndarray, eps: np.ndarray | None = None) -> np.ndarray:
@@ -107,6 +102,10 @@ class _FLBase:
         if eps is not None:
             bad |= eps < THRUST_MIN_N
         return bad
+
+    def _safe(self, x: np.ndarray) -> np.ndarray:
+        """``x`` with unsafe rows' angles zeroed, so no law or T(η) is evaluated there."""
+        return np.where(self._unsafe(x)[:, None], 0.0, x)
 
     def _fallback(self, x: np.ndarray, rates: np.ndarray) -> np.ndarray:
         """Level-and-hover command for every row (used where :meth:`_unsafe`)."""
@@ -120,15 +119,20 @@ class _FLBase:
 
     def _outer_attitude(self, x: np.ndarray, ref: np.ndarray, integral: bool):
         """LQR outer loop on the zero dynamics, (5.5) and (5.8): ``(θ_ref, φ_ref)``."""
-        vb = _body_velocity(x)
+        vb = body_velocity(x)
         Kx, Ky = self.K["x"], self.K["y"]
         if integral:
             px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-            zx, zy = heading_rotate(self._z("x"), self._z("y"), x[:, 5])
-            return (-(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * zx),
-                    -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * zy))
-        ex, ey = heading_rotate(x[:, 0] - ref[:, 0], x[:, 1] - ref[:, 1], x[:, 5])
-        return -(Kx[0] * ex + Kx[1] * vb[:, 0]), -(Ky[0] * ey + Ky[1] * vb[:, 1])
+            zx, zy = heading_rotate(self.zeta["x"], self.zeta["y"], x[:, 5])
+            theta_ref = -(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * zx)
+            phi_ref = -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * zy)
+        else:
+            ex, ey = heading_rotate(x[:, 0] - ref[:, 0], x[:, 1] - ref[:, 1], x[:, 5])
+            theta_ref = -(Kx[0] * ex + Kx[1] * vb[:, 0])
+            phi_ref = -(Ky[0] * ey + Ky[1] * vb[:, 1])
+        theta_ref = np.full_like(theta_ref, self.inner_override.get("theta", theta_ref))
+        phi_ref = np.full_like(phi_ref, self.inner_override.get("phi", phi_ref))
+        return theta_ref, phi_ref
 
 
 class FLStatic(_FLBase):
@@ -142,42 +146,41 @@ class FLStatic(_FLBase):
         if not self.integral:
             return
         self._reset_outer_xy(x)
-        self._set("z", bumpless(self.K["height"], x[:, 2], x[:, 8]))
-        self._set("phi", bumpless(self.K["roll"], x[:, 3], rates[:, 0]))
-        self._set("theta", bumpless(self.K["pitch"], x[:, 4], rates[:, 1]))
-        self._set("psi", bumpless(self.K["yaw"], x[:, 5], rates[:, 2]))
+        self.zeta["z"] = bumpless(self.K["height"], x[:, 2], x[:, 8])
+        self.zeta["phi"] = bumpless(self.K["roll"], x[:, 3], rates[:, 0])
+        self.zeta["theta"] = bumpless(self.K["pitch"], x[:, 4], rates[:, 1])
+        self.zeta["psi"] = bumpless(self.K["yaw"], x[:, 5], rates[:, 2])
 
     def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
-        x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
-        rates = euler_rates(np.where(self._unsafe(x)[:, None], 0.0, x))
+        x, ref = check_inputs(estimate, reference, self.zeta.zeta.shape[0])
+        self.zeta.integrate(
+            x=x[:, 0], y=x[:, 1], z=x[:, 2], phi=x[:, 3], theta=x[:, 4], psi=x[:, 5]
+        )
+        bad = self._unsafe(x)
+        rates = euler_rates(self._safe(x))
         theta_ref, phi_ref = self._outer_attitude(x, ref, self.integral)
-        theta_ref = np.full_like(theta_ref, self.inner_override.get("theta", theta_ref))
-        phi_ref = np.full_like(phi_ref, self.inner_override.get("phi", phi_ref))
-        outs = {"z": (x[:, 2], x[:, 8], ref[:, 2]), "roll": (x[:, 3], rates[:, 0], phi_ref),
-                "pitch": (x[:, 4], rates[:, 1], theta_ref), "yaw": (x[:, 5], rates[:, 2], ref[:, 3])}
-        keys = {"z": "height", "roll": "roll", "pitch": "pitch", "yaw": "yaw"}
-        zname = {"z": "z", "roll": "phi", "pitch": "theta", "yaw": "psi"}
+        # Each chain of (5.32): (output, its rate, reference, design, integrator).
+        chains = (
+            ("height", x[:, 2], x[:, 8], ref[:, 2], "z"),
+            ("roll", x[:, 3], rates[:, 0], phi_ref, "phi"),
+            ("pitch", x[:, 4], rates[:, 1], theta_ref, "theta"),
+            ("yaw", x[:, 5], rates[:, 2], ref[:, 3], "psi"),
+        )
         v = np.empty((x.shape[0], 4))
-        for col, (k, (y, dy, r)) in enumerate(outs.items()):
-            K = self.K[keys[k]]
+        for col, (sub, y, dy, r, zname) in enumerate(chains):
+            K = self.K[sub]
             if self.integral:
-                v[:, col] = -(K[0] * y + K[1] * dy + K[2] * self._z(zname[k]))
+                v[:, col] = -(K[0] * y + K[1] * dy + K[2] * self.zeta[zname])
             else:
                 v[:, col] = -(K[0] * (y - r) + K[1] * dy)
-        u = self._apply(x, v, rates)
-        if self.integral:
-            self._advance(x=ref[:, 0] - x[:, 0], y=ref[:, 1] - x[:, 1], z=ref[:, 2] - x[:, 2],
-                          phi=phi_ref - x[:, 3], theta=theta_ref - x[:, 4],
-                          psi=ref[:, 3] - x[:, 5])
-        return u
-
-    def _apply(self, x, v, rates):
-        bad = self._unsafe(x)
         u = self._fallback(x, rates)
         ok = ~bad
         if ok.any():
             u[ok] = fl.static_law(x[ok], v[ok], self.params)  # (5.23)
         self.last_flags = {"fl_fallback": bad}
+        self.zeta.hold(
+            x=ref[:, 0], y=ref[:, 1], z=ref[:, 2], phi=phi_ref, theta=theta_ref, psi=ref[:, 3]
+        )
         return u
 
 
@@ -189,17 +192,15 @@ class FLStaticNoInt(FLStatic):
     integral = False
 
 
-def _model_acceleration(x: np.ndarray, eps: np.ndarray, params: VehicleParams) -> np.ndarray:
-    """``[ẍ, ÿ, z̈]`` of (5.42)–(5.44) for thrust ε (N): what the law believes, (N, 3)."""
+def model_acceleration(x: np.ndarray, eps: np.ndarray, params: VehicleParams) -> np.ndarray:
+    """``[ẍ, ÿ, z̈]`` of (5.42)–(5.44) for thrust ε (N): what the laws believe, (N, 3)."""
     sf, cf = np.sin(x[:, 3]), np.cos(x[:, 3])
     st, ct = np.sin(x[:, 4]), np.cos(x[:, 4])
     sp, cp = np.sin(x[:, 5]), np.cos(x[:, 5])
     a = eps / params.m
-    return np.column_stack([
-        (cf * st * cp + sf * sp) * a,
-        (cf * st * sp - sf * cp) * a,
-        cf * ct * a - params.g,
-    ])
+    return np.column_stack(
+        [(cf * st * cp + sf * sp) * a, (cf * st * sp - sf * cp) * a, cf * ct * a - params.g]
+    )
 
 
 class FLDynamic(_FLBase):
@@ -209,7 +210,7 @@ class FLDynamic(_FLBase):
     reset to hover (ε = m g, χ = 0) so the law starts away from the ε = 0 singularity.
     The transformed coordinates ``[p, ṗ, p̈, p⁽³⁾]`` come from the estimate's ``acc`` and
     ``jerk`` when the feedback provides them (the filters of Section 6.1.1, as the thesis does),
-    otherwise from the model with the compensator state (5.42)–(5.44) and its derivative.
+    otherwise from the model with the compensator state, eq. (5.64).
     """
 
     name = "fl-dynamic"
@@ -219,27 +220,38 @@ class FLDynamic(_FLBase):
         n = x.shape[0]
         self.eps = np.full(n, self.params.m * self.params.g)
         self.chi = np.zeros(n)
-        xe = np.column_stack([x[:, :9], self.eps, self.chi, x[:, 9:]])
-        acc, jerk = self._acc_jerk(StateEstimate(x), xe)
+        acc, jerk = self._acc_jerk(StateEstimate(x), fl.dynamic_state(x, self.eps, self.chi))
         Kh = self.K["height"]
         for i, name in enumerate(("x", "y", "z")):
-            self._set(name, bumpless(Kh, x[:, i], x[:, 6 + i], acc[:, i], jerk[:, i]))
-        self._set("psi", bumpless(self.K["yaw"], x[:, 5], rates[:, 2]))
+            self.zeta[name] = bumpless(Kh, x[:, i], x[:, 6 + i], acc[:, i], jerk[:, i])
+        self.zeta["psi"] = bumpless(self.K["yaw"], x[:, 5], rates[:, 2])
+
+    def _acc_jerk(self, estimate: StateEstimate, xe: np.ndarray):
+        if estimate.acc is not None and estimate.jerk is not None:
+            return np.asarray(estimate.acc, float), np.asarray(estimate.jerk, float)
+        xi = fl.dynamic_coordinates(xe, self.params)  # (5.64)
+        return xi[:, [2, 6, 10]], xi[:, [3, 7, 11]]
 
     def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
-        x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
+        x, ref = check_inputs(estimate, reference, self.zeta.zeta.shape[0])
+        self.zeta.integrate(x=x[:, 0], y=x[:, 1], z=x[:, 2], psi=x[:, 5])
+        hover = self.params.m * self.params.g
         bad = self._unsafe(x, self.eps)
-        xs = np.where(bad[:, None], 0.0, x)
+        xs = self._safe(x)
         rates = euler_rates(xs)
-        xe = np.column_stack([xs[:, :9], np.where(bad, self.params.m * self.params.g, self.eps),
-                              np.where(bad, 0.0, self.chi), xs[:, 9:]])
+        xe = fl.dynamic_state(xs, np.where(bad, hover, self.eps), np.where(bad, 0.0, self.chi))
         acc, jerk = self._acc_jerk(estimate, xe)
         Kh, Kp = self.K["height"], self.K["yaw"]
         v = np.empty((x.shape[0], 4))
         for i, name in enumerate(("x", "y", "z")):
-            v[:, i] = -(Kh[0] * x[:, i] + Kh[1] * x[:, 6 + i] + Kh[2] * acc[:, i]
-                        + Kh[3] * jerk[:, i] + Kh[4] * self._z(name))
-        v[:, 3] = -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self._z("psi"))
+            v[:, i] = -(
+                Kh[0] * x[:, i]
+                + Kh[1] * x[:, 6 + i]
+                + Kh[2] * acc[:, i]
+                + Kh[3] * jerk[:, i]
+                + Kh[4] * self.zeta[name]
+            )
+        v[:, 3] = -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self.zeta["psi"])
         u = self._fallback(x, rates)
         ok = ~bad
         chidot = np.zeros(x.shape[0])
@@ -249,21 +261,11 @@ class FLDynamic(_FLBase):
             u[ok, 0] = self.eps[ok]
             u[ok, 1:] = ubar[:, 1:]
         # The compensator integrates exactly over the period for a held χ̇.
-        self.eps = np.where(ok, self.eps + self.chi * self.dt + 0.5 * chidot * self.dt**2,
-                            self.params.m * self.params.g)
+        self.eps = np.where(ok, self.eps + self.chi * self.dt + 0.5 * chidot * self.dt**2, hover)
         self.chi = np.where(ok, self.chi + chidot * self.dt, 0.0)
-        self._advance(x=ref[:, 0] - x[:, 0], y=ref[:, 1] - x[:, 1], z=ref[:, 2] - x[:, 2],
-                      psi=ref[:, 3] - x[:, 5])
         self.last_flags = {"fl_fallback": bad}
+        self.zeta.hold(x=ref[:, 0], y=ref[:, 1], z=ref[:, 2], psi=ref[:, 3])
         return u
-
-    def _acc_jerk(self, estimate: StateEstimate, xe: np.ndarray):
-        if estimate.acc is not None and estimate.jerk is not None:
-            return np.asarray(estimate.acc, float), np.asarray(estimate.jerk, float)
-        xi = fl.dynamic_coordinates(xe, self.params)  # (5.64): [x, ẋ, ẍ, x⁽³⁾, y, …, ψ, ψ̇]
-        acc = xi[:, [2, 6, 10]]
-        jerk = xi[:, [3, 7, 11]]
-        return acc, jerk
 
 
 class FLCascade(_FLBase):
@@ -278,28 +280,34 @@ class FLCascade(_FLBase):
 
     def _reset_state(self, x, rates):
         self.eps = np.full(x.shape[0], self.params.m * self.params.g)
-        acc = _model_acceleration(x, self.eps, self.params)
+        acc = model_acceleration(x, self.eps, self.params)
         Kh = self.K["height"]
         for i, name in enumerate(("x", "y", "z")):
-            self._set(name, bumpless(Kh, x[:, i], x[:, 6 + i], acc[:, i]))
-        self._set("dphi", bumpless(self.K["roll-rate"], rates[:, 0]))
-        self._set("dtheta", bumpless(self.K["pitch-rate"], rates[:, 1]))
-        self._set("psi", bumpless(self.K["yaw"], x[:, 5], rates[:, 2]))
+            self.zeta[name] = bumpless(Kh, x[:, i], x[:, 6 + i], acc[:, i])
+        self.zeta["dphi"] = bumpless(self.K["roll-rate"], rates[:, 0])
+        self.zeta["dtheta"] = bumpless(self.K["pitch-rate"], rates[:, 1])
+        self.zeta["psi"] = bumpless(self.K["yaw"], x[:, 5], rates[:, 2])
 
     def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
-        x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
+        x, ref = check_inputs(estimate, reference, self.zeta.zeta.shape[0])
+        hover = self.params.m * self.params.g
         bad = self._unsafe(x, self.eps)
-        xs = np.where(bad[:, None], 0.0, x)
+        xs = self._safe(x)
         rates = euler_rates(xs)
-        if estimate.acc is not None:
-            acc = np.asarray(estimate.acc, float)
-        else:
-            acc = _model_acceleration(xs, self.eps, self.params)
+        self.zeta.integrate(
+            x=x[:, 0], y=x[:, 1], z=x[:, 2], dphi=rates[:, 0], dtheta=rates[:, 1], psi=x[:, 5]
+        )
+        acc = (
+            np.asarray(estimate.acc, float)
+            if estimate.acc is not None
+            else model_acceleration(xs, self.eps, self.params)
+        )
         Kh = self.K["height"]
         vp = np.empty((x.shape[0], 3))
         for i, name in enumerate(("x", "y", "z")):
-            vp[:, i] = -(Kh[0] * x[:, i] + Kh[1] * x[:, 6 + i] + Kh[2] * acc[:, i]
-                         + Kh[3] * self._z(name))
+            vp[:, i] = -(
+                Kh[0] * x[:, i] + Kh[1] * x[:, 6 + i] + Kh[2] * acc[:, i] + Kh[3] * self.zeta[name]
+            )
         u = self._fallback(x, rates)
         ok = ~bad
         eps_dot = np.zeros(x.shape[0])
@@ -312,17 +320,24 @@ class FLCascade(_FLBase):
             if key in self.inner_override:
                 rate_cmd[:, j] = self.inner_override[key]
         Kr, Kq, Kp = self.K["roll-rate"], self.K["pitch-rate"], self.K["yaw"]
-        var = np.column_stack([
-            -(Kr[0] * rates[:, 0] + Kr[1] * self._z("dphi")),
-            -(Kq[0] * rates[:, 1] + Kq[1] * self._z("dtheta")),
-            -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self._z("psi")),
-        ])
+        var = np.column_stack(
+            [
+                -(Kr[0] * rates[:, 0] + Kr[1] * self.zeta["dphi"]),
+                -(Kq[0] * rates[:, 1] + Kq[1] * self.zeta["dtheta"]),
+                -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self.zeta["psi"]),
+            ]
+        )
         if ok.any():
             u[ok, 0] = self.eps[ok]
             u[ok, 1:] = fl.rate_law(xs[ok], var[ok], self.params)  # (5.75)
-        self.eps = np.where(ok, self.eps + eps_dot * self.dt, self.params.m * self.params.g)
-        self._advance(x=ref[:, 0] - x[:, 0], y=ref[:, 1] - x[:, 1], z=ref[:, 2] - x[:, 2],
-                      dphi=rate_cmd[:, 0] - rates[:, 0], dtheta=rate_cmd[:, 1] - rates[:, 1],
-                      psi=ref[:, 3] - x[:, 5])
+        self.eps = np.where(ok, self.eps + eps_dot * self.dt, hover)
         self.last_flags = {"fl_fallback": bad}
+        self.zeta.hold(
+            x=ref[:, 0],
+            y=ref[:, 1],
+            z=ref[:, 2],
+            dphi=rate_cmd[:, 0],
+            dtheta=rate_cmd[:, 1],
+            psi=ref[:, 3],
+        )
         return u

@@ -6,8 +6,9 @@
 pitch and roll references of the inner attitude loops (3.32), (3.45).
 
 Each loop is ``u = −K̄ [x_sub; ζ]`` with ``ζ̇ = ref − y`` (4.18)–(4.23): the reference enters
-through the integrator only, as in Fig. 4.2. Integrators advance by forward Euler over the
-controller period after the command is computed.
+through the integrator only, as in Fig. 4.2. The integrators are an
+:class:`~quadlab.control._common.IntegratorBank`; the x and y loops work in the heading frame
+(:func:`~quadlab.control._common.heading_rotate`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from quadlab.constants import DEFAULT_DT
 from quadlab.control._common import (
+    IntegratorBank,
     bumpless,
     check_inputs,
     euler_rates,
@@ -26,23 +28,33 @@ from quadlab.control._common import (
 from quadlab.control.base import StateEstimate
 from quadlab.control.designs import ArchitectureDesign, design_architecture
 from quadlab.model.params import VehicleParams
+from quadlab.model.rotations import R_BI
 
-__all__ = ["LQRSingleLoop", "LQRCascade"]
+__all__ = ["LQRSingleLoop", "LQRCascade", "body_velocity"]
+
+
+def body_velocity(x: np.ndarray) -> np.ndarray:
+    """``ᴮv = ᴮR_I [ẋ, ẏ, ż]`` (u, v, w of eq. 3.34), shape (N, 3)."""
+    return np.einsum("nij,nj->ni", R_BI(x[:, 3:6]), x[:, 6:9])
 
 
 class _LinearBase:
-    """State kept: integrator values ``zeta`` (N, k) in a fixed order, the batch size."""
-
     name = ""
     integrators: tuple[str, ...] = ()
 
-    def __init__(self, params: VehicleParams, dt: float = DEFAULT_DT, weights=None,
-                 design: ArchitectureDesign | None = None):
+    def __init__(
+        self,
+        params: VehicleParams,
+        dt: float = DEFAULT_DT,
+        weights=None,
+        design: ArchitectureDesign | None = None,
+        integrator: str = "backward",
+    ):
         self.params = params
         self.dt = float(dt)
         self.design = design or design_architecture(self.name, params, dt, weights)
         self.K = {s: gain_row(d) for s, d in self.design.subsystems.items()}
-        self.zeta = np.zeros((0, len(self.integrators)))
+        self.zeta = IntegratorBank(self.integrators, self.dt, integrator)
         self.last_flags: dict[str, np.ndarray] = {}
         #: Inner-loop step mode: ``{"phi": rad}`` or ``{"theta": rad}`` replaces that outer-loop
         #: output by a constant reference (the inner-loop step responses of Table 7.6).
@@ -55,36 +67,33 @@ class _LinearBase:
         (:func:`~quadlab.control._common.bumpless`); at rest at the origin that is zero.
         """
         x, _ = check_inputs(estimate, reference)
-        self.zeta = np.zeros((x.shape[0], len(self.integrators)))
+        self.zeta.reset(x.shape[0])
         self.last_flags = {}
         rates = euler_rates(x)
-        Kz, Kp = self.K["height"], self.K["yaw"]
-        self._set("z", bumpless(Kz, x[:, 2], x[:, 8]))
-        self._set("psi", bumpless(Kp, x[:, 5], rates[:, 2]))
-        self._reset_xy(x, rates)
+        self.zeta["z"] = bumpless(self.K["height"], x[:, 2], x[:, 8])
+        self.zeta["psi"] = bumpless(self.K["yaw"], x[:, 5], rates[:, 2])
+        self._reset_xy(x, rates, body_velocity(x))
 
-    def _set(self, name: str, value: np.ndarray) -> None:
-        self.zeta[:, self.integrators.index(name)] = value
-
-    def _reset_xy(self, x: np.ndarray, rates: np.ndarray) -> None:
+    def _reset_xy(self, x: np.ndarray, rates: np.ndarray, vb: np.ndarray) -> None:
         raise NotImplementedError
 
-    def _z(self, name: str) -> np.ndarray:
-        return self.zeta[:, self.integrators.index(name)]
+    def _set_xy(self, x: np.ndarray, zx: np.ndarray, zy: np.ndarray) -> None:
+        ix, iy = heading_unrotate(zx, zy, x[:, 5])
+        self.zeta["x"] = ix
+        self.zeta["y"] = iy
 
-    def _height_yaw(self, x, ref, rates):
-        """(5.1) and (5.3): thrust and yaw moment; returns ``(T, τψ, ζ̇_z, ζ̇_ψ)``."""
+    def _heading_xy(self, x: np.ndarray):
+        """Position and its integrator in the heading frame."""
+        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
+        zx, zy = heading_rotate(self.zeta["x"], self.zeta["y"], x[:, 5])
+        return px, py, zx, zy
+
+    def _height_yaw(self, x: np.ndarray, rates: np.ndarray):
+        """(5.1) and (5.3): thrust (N) and yaw moment (N·m)."""
         Kz, Kp = self.K["height"], self.K["yaw"]
-        T = -(Kz[0] * x[:, 2] + Kz[1] * x[:, 8] + Kz[2] * self._z("z")) + self.params.m * self.params.g
-        tau_psi = -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self._z("psi"))
-        return T, tau_psi, ref[:, 2] - x[:, 2], ref[:, 3] - x[:, 5]
-
-
-def _body_velocity(x: np.ndarray) -> np.ndarray:
-    """``ᴮv = ᴮR_I [ẋ, ẏ, ż]`` (u, v, w of eq. 3.34), shape (N, 3)."""
-    from quadlab.model.rotations import R_BI
-
-    return np.einsum("nij,nj->ni", R_BI(x[:, 3:6]), x[:, 6:9])
+        T = -(Kz[0] * x[:, 2] + Kz[1] * x[:, 8] + Kz[2] * self.zeta["z"])
+        tau_psi = -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self.zeta["psi"])
+        return T + self.params.m * self.params.g, tau_psi
 
 
 class LQRSingleLoop(_LinearBase):
@@ -93,30 +102,30 @@ class LQRSingleLoop(_LinearBase):
     name = "lqr-single"
     integrators = ("x", "y", "z", "psi")
 
-    def _reset_xy(self, x, rates):
-        vb = _body_velocity(x)
+    def _reset_xy(self, x, rates, vb):
         px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-        zx = bumpless(self.K["x"], px, vb[:, 0], x[:, 4], rates[:, 1])
-        zy = bumpless(self.K["y"], py, vb[:, 1], x[:, 3], rates[:, 0])
-        ix, iy = heading_unrotate(zx, zy, x[:, 5])
-        self._set("x", ix)
-        self._set("y", iy)
+        self._set_xy(
+            x,
+            bumpless(self.K["x"], px, vb[:, 0], x[:, 4], rates[:, 1]),
+            bumpless(self.K["y"], py, vb[:, 1], x[:, 3], rates[:, 0]),
+        )
 
     def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
-        x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
+        x, ref = check_inputs(estimate, reference, self.zeta.zeta.shape[0])
+        self.zeta.integrate(x=x[:, 0], y=x[:, 1], z=x[:, 2], psi=x[:, 5])
         rates = euler_rates(x)
-        vb = _body_velocity(x)
+        vb = body_velocity(x)
         Kx, Ky = self.K["x"], self.K["y"]
-        # (5.2): position and integrator expressed in the heading frame, then each loop's gains.
-        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-        zx, zy = heading_rotate(self._z("x"), self._z("y"), x[:, 5])
-        tau_theta = -(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * x[:, 4] + Kx[3] * rates[:, 1]
-                      + Kx[4] * zx)
-        tau_phi = -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * x[:, 3] + Ky[3] * rates[:, 0]
-                    + Ky[4] * zy)
-        T, tau_psi, dz, dpsi = self._height_yaw(x, ref, rates)
-        dzeta = np.column_stack([ref[:, 0] - x[:, 0], ref[:, 1] - x[:, 1], dz, dpsi])
-        self.zeta = self.zeta + self.dt * dzeta
+        px, py, zx, zy = self._heading_xy(x)
+        # (5.2), each loop on its heading-frame position and integrator.
+        tau_theta = -(
+            Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * x[:, 4] + Kx[3] * rates[:, 1] + Kx[4] * zx
+        )
+        tau_phi = -(
+            Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * x[:, 3] + Ky[3] * rates[:, 0] + Ky[4] * zy
+        )
+        T, tau_psi = self._height_yaw(x, rates)
+        self.zeta.hold(x=ref[:, 0], y=ref[:, 1], z=ref[:, 2], psi=ref[:, 3])
         return np.column_stack([T, tau_phi, tau_theta, tau_psi])
 
 
@@ -126,39 +135,36 @@ class LQRCascade(_LinearBase):
     name = "lqr-cascade"
     integrators = ("x", "y", "z", "psi", "phi", "theta")
 
-    def _reset_xy(self, x, rates):
-        vb = _body_velocity(x)
+    def _reset_xy(self, x, rates, vb):
         px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-        zx = bumpless(self.K["x"], px, vb[:, 0])
-        zy = bumpless(self.K["y"], py, vb[:, 1])
-        ix, iy = heading_unrotate(zx, zy, x[:, 5])
-        self._set("x", ix)
-        self._set("y", iy)
-        self._set("phi", bumpless(self.K["roll"], x[:, 3], rates[:, 0]))
-        self._set("theta", bumpless(self.K["pitch"], x[:, 4], rates[:, 1]))
+        self._set_xy(x, bumpless(self.K["x"], px, vb[:, 0]), bumpless(self.K["y"], py, vb[:, 1]))
+        self.zeta["phi"] = bumpless(self.K["roll"], x[:, 3], rates[:, 0])
+        self.zeta["theta"] = bumpless(self.K["pitch"], x[:, 4], rates[:, 1])
 
     def attitude_references(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The outer loops (5.5), (5.8): ``(θ_ref, φ_ref)`` in rad, shape (N,) each."""
-        vb = _body_velocity(x)
+        vb = body_velocity(x)
         Kx, Ky = self.K["x"], self.K["y"]
-        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-        zx, zy = heading_rotate(self._z("x"), self._z("y"), x[:, 5])
-        return (-(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * zx),
-                -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * zy))
-
-    def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
-        x, ref = check_inputs(estimate, reference, self.zeta.shape[0])
-        rates = euler_rates(x)
-        theta_ref, phi_ref = self.attitude_references(x)
+        px, py, zx, zy = self._heading_xy(x)
+        theta_ref = -(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * zx)
+        phi_ref = -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * zy)
         theta_ref = np.full_like(theta_ref, self.inner_override.get("theta", theta_ref))
         phi_ref = np.full_like(phi_ref, self.inner_override.get("phi", phi_ref))
+        return theta_ref, phi_ref
+
+    def step(self, t: float, estimate: StateEstimate, reference: np.ndarray) -> np.ndarray:
+        x, ref = check_inputs(estimate, reference, self.zeta.zeta.shape[0])
+        self.zeta.integrate(
+            x=x[:, 0], y=x[:, 1], z=x[:, 2], psi=x[:, 5], phi=x[:, 3], theta=x[:, 4]
+        )
+        rates = euler_rates(x)
+        theta_ref, phi_ref = self.attitude_references(x)
         Kf, Kt = self.K["roll"], self.K["pitch"]
-        tau_phi = -(Kf[0] * x[:, 3] + Kf[1] * rates[:, 0] + Kf[2] * self._z("phi"))
-        tau_theta = -(Kt[0] * x[:, 4] + Kt[1] * rates[:, 1] + Kt[2] * self._z("theta"))
-        T, tau_psi, dz, dpsi = self._height_yaw(x, ref, rates)
-        dzeta = np.column_stack([
-            ref[:, 0] - x[:, 0], ref[:, 1] - x[:, 1], dz, dpsi,
-            phi_ref - x[:, 3], theta_ref - x[:, 4],  # (5.11)
-        ])
-        self.zeta = self.zeta + self.dt * dzeta
+        tau_phi = -(Kf[0] * x[:, 3] + Kf[1] * rates[:, 0] + Kf[2] * self.zeta["phi"])
+        tau_theta = -(Kt[0] * x[:, 4] + Kt[1] * rates[:, 1] + Kt[2] * self.zeta["theta"])
+        T, tau_psi = self._height_yaw(x, rates)
+        # (5.11): the inner integrators see the outer loops' outputs as their references.
+        self.zeta.hold(
+            x=ref[:, 0], y=ref[:, 1], z=ref[:, 2], psi=ref[:, 3], phi=phi_ref, theta=theta_ref
+        )
         return np.column_stack([T, tau_phi, tau_theta, tau_psi])

@@ -84,7 +84,12 @@ GYRO_BIAS_CORRELATION_TIME = _frozen([100.0, 100.0, 100.0])
 GYRO_BIAS_INSTABILITY_VAR = _frozen(np.full(3, 0.005**2))
 
 #: **Assumed.** Rate-random-walk intensity of the bias state b_ω2, (rad/s)²/s, per axis
-#: (σ_rrw = 1e-4 rad/s/√s): the variance b_ω2 gains per second.
+#: (σ_rrw = 1e-4 rad/s/√s: b_ω2 wanders by 1e-3 rad/s in 100 s). The same three gyro-bias
+#: numbers as the simulated IMU of ``quadlab.sensors.defaults``, so that the gains are optimal
+#: for the sensor the simulation has. It sets the filter's slowest error mode (time constant
+#: ≈ 700 s at Δt = 0.01 s): an *uncalibrated* constant bias is ~90 % learned in 10 s, ~97 % in
+#: 30 s, and the rest slowly; the thesis removes the start-up offset first (Section 8.1), which
+#: :meth:`~quadlab.estimation.attitude.NonlinearAttitudeFilter.init` takes as ``b0``.
 GYRO_RATE_RANDOM_WALK_VAR = _frozen(np.full(3, 1e-4**2))
 
 #: **Assumed.** Variance of the Euler-angle measurement η_k fed to the filter of (6.35),

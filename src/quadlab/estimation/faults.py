@@ -26,13 +26,14 @@ class SensorTimeout(RuntimeError):
     ----------
     sensor : str
         The measurement that stopped arriving (for instance ``"position"``).
-    rows : tuple of int
-        Batch indices (vehicles, flattened) over the limit.
+    rows : tuple
+        Batch indices over the limit: ints for a 1-D batch (vehicles), index tuples otherwise
+        (for instance ``(vehicle, axis)`` in the per-axis filters).
     missed : int
         The largest consecutive-miss count among them.
     """
 
-    def __init__(self, sensor: str, rows: tuple[int, ...], missed: int, max_missed: int):
+    def __init__(self, sensor: str, rows: tuple, missed: int, max_missed: int):
         self.sensor = sensor
         self.rows = rows
         self.missed = missed
@@ -40,7 +41,7 @@ class SensorTimeout(RuntimeError):
         shown = ", ".join(str(r) for r in rows[:10]) + (" ..." if len(rows) > 10 else "")
         super().__init__(
             f"{sensor}: {missed} consecutive missed updates (max_missed={max_missed}) "
-            f"for vehicle(s) {shown}; the estimate has been prediction-only since"
+            f"at batch index {shown}; the estimate has been prediction-only since the last update"
         )
 
 
@@ -106,8 +107,11 @@ def count_missed(
     """
     new = np.where(ok, 0, np.asarray(missed) + 1).astype(np.int64)
     if max_missed is not None and np.any(new > max_missed):
-        over = new.reshape(-1) > max_missed
-        rows = tuple(int(i) for i in np.flatnonzero(over))
+        over = np.argwhere(new > max_missed)
+        if new.ndim == 1:
+            rows = tuple(int(i) for i in over[:, 0])
+        else:
+            rows = tuple(tuple(int(j) for j in i) for i in over)
         raise SensorTimeout(sensor, rows, int(new.max()), int(max_missed))
     return new
 

@@ -144,15 +144,25 @@ def quat_to_euler(q) -> np.ndarray:
     """Z-Y-X Euler angles ``[φ, θ, ψ]`` (rad) of a quaternion, shape ``(..., 3)``.
 
     Inverse of :func:`quat_from_euler` on ``φ, ψ ∈ (-π, π]``, ``θ ∈ [-π/2, π/2]``. ``q`` is
-    normalised first. At ``|θ| = π/2`` (gimbal lock) roll and yaw are not separable; the values
-    returned there are finite but only their combination is meaningful.
+    normalised first. At ``|θ| = π/2`` (gimbal lock) only ``φ ∓ ψ`` is defined; there ``ψ = 0``
+    is returned with the ``φ`` that reproduces the rotation.
     """
     q = quat_normalize(q)
     w, x, y, z = np.moveaxis(q, -1, 0)
     # Entries of R_IB (eq. 3.3): R31 = -sθ, R32 = sφ cθ, R33 = cφ cθ, R21 = cθ sψ, R11 = cθ cψ.
+    s_theta = np.clip(2.0 * (w * y - x * z), -1.0, 1.0)
+    theta = np.arcsin(s_theta)
     phi = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    theta = np.arcsin(np.clip(2.0 * (w * y - x * z), -1.0, 1.0))
     psi = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    # Gimbal lock (cos θ ≈ 0): the entries above vanish and only φ ∓ ψ is defined. Take ψ = 0:
+    # at θ = ±π/2, R12 = ±sin(φ ∓ ψ) and R22 = cos(φ ∓ ψ).
+    lock = 1.0 - s_theta * s_theta < 1e-12
+    if np.any(lock):
+        r12 = 2.0 * (x * y - w * z)
+        r22 = 1.0 - 2.0 * (x * x + z * z)
+        phi_lock = np.arctan2(np.sign(s_theta) * r12, r22)
+        phi = np.where(lock, phi_lock, phi)
+        psi = np.where(lock, 0.0, psi)
     return np.stack((phi, theta, psi), axis=-1)
 
 

@@ -63,21 +63,24 @@ SONAR_MIN_RANGE = 0.30
 MOCAP_ATTITUDE_VARIANCE = (1.0e-6, 1.0e-6, 1.0e-6)
 
 #: Gyro bias instability b_ω1 of eq. (6.35): stationary standard deviation of the first-order
-#: Gauss–Markov process, rad/s. Chosen: 5e-4 rad/s (0.03 °/s ≈ 100 °/h). The IMU-3000 datasheet
-#: gives no bias-instability figure; consumer MEMS gyroscopes of its generation show Allan
-#: bias-instability floors of 10–20 °/h on the bench, and more on a vehicle warming up in flight,
-#: so a few times that is a plausible residual after the start-up offset removal of Section 8.1.
-#: It is small against the white noise (σ ≈ 0.014–0.026 rad/s, Table 7.29), as on the real sensor.
-GYRO_BIAS_INSTABILITY_STD = (5.0e-4, 5.0e-4, 5.0e-4)
+#: Gauss–Markov process, rad/s. Chosen: 5e-3 rad/s (0.29 °/s). The IMU-3000 datasheet gives no
+#: bias-instability figure; what dominates a consumer MEMS gyro in flight is the in-run drift of
+#: its zero-rate output with temperature (of order 0.03–0.1 °/s per °C for parts of that
+#: generation): the start-up offset removal of Section 8.1 is done cold, and the electronics and
+#: motors then warm the board by several °C, moving the bias by a few tenths of °/s. It is a fifth
+#: to a third of the white-noise σ of Table 7.29 (0.014–0.026 rad/s), small per sample but
+#: visible once averaged, which is what the bias states of (6.35) are there to remove.
+#: (The same value as the estimator's assumption in ``quadlab.estimation.defaults``.)
+GYRO_BIAS_INSTABILITY_STD = (5.0e-3, 5.0e-3, 5.0e-3)
 
-#: Correlation time of b_ω1, s (the diagonal of T_BI in eq. 6.35). Chosen: 100 s, longer than a
-#: step response and comparable with the ≈100 s thesis trajectory, so the bias wanders visibly
-#: over a run without being white.
+#: Correlation time of b_ω1, s (the diagonal of T_BI in eq. 6.35). Chosen: 100 s, the time scale
+#: of a thermal drift and comparable with the 110 s thesis trajectory, so the bias wanders over a
+#: run without being white.
 GYRO_BIAS_CORRELATION_TIME = (100.0, 100.0, 100.0)
 
 #: Rate random walk b_ω2 of eq. (6.35): ``b_ω2(t) − b_ω2(0) ~ N(0, K² t)``, K in rad/s/√s.
-#: Chosen: K = 1e-4 rad/s/√s, so the random-walk part reaches 1e-3 rad/s (1σ) after 100 s, about
-#: twice the bias instability: slow, but large enough for a bias estimator to have to track it.
+#: Chosen: K = 1e-4 rad/s/√s, so the random-walk part reaches 1e-3 rad/s (1σ) after 100 s: the
+#: slow, unbounded part of the drift, a fifth of the bias instability over one run.
 GYRO_RATE_RANDOM_WALK = (1.0e-4, 1.0e-4, 1.0e-4)
 
 #: Magnetometer (AKM compass on the sonar board, Section 3.2) rate, Hz. Chosen: 100 Hz, the

@@ -251,7 +251,10 @@ class ExecutionConfig:
         Address of a Dask distributed scheduler, e.g. ``"tcp://10.0.0.5:8786"``; ``None`` runs
         locally.
     retries : int
-        How many more times a unit that lost its worker is run, ``>= 0``. Ordinary exceptions
+        How many more times a unit whose worker died under it is run, ``>= 0``; once its worker
+        has died ``1 + retries`` times it is reported as ``"worker-lost"``. On the local pool a
+        death is blamed on a unit only when it ran alone (units that were running beside it are
+        rerun alone first); on Dask, see ``docs/sweeps-and-report.md``. Ordinary exceptions
         raised by a unit's function are never retried.
     timeout_s : float
         Dask only: seconds to wait to connect to the scheduler and for at least one worker.
@@ -315,7 +318,7 @@ class UnitFailure:
     unit_id : str
     kind : {"exception", "worker-lost"}
         ``"exception"``: the function raised (or its result could not be sent back); not retried.
-        ``"worker-lost"``: the process running it died on every one of its attempts.
+        ``"worker-lost"``: the process running it died ``1 + retries`` times.
     error_type : str
         Exception class name (``"BrokenProcessPool"``, ``"KilledWorker"``, ``"ValueError"``, ...).
     message : str
@@ -460,6 +463,7 @@ class _Ledger:
         self.retries = retries
         self.progress = progress
         self.attempts = {u.unit_id: 0 for u in units}
+        self.deaths = {u.unit_id: 0 for u in units}  # worker deaths blamed on the unit
         self.values: dict[str, Any] = {}
         self.failures: dict[str, UnitFailure] = {}
 
@@ -488,21 +492,30 @@ class _Ledger:
         )
 
     def lost(self, unit_id: str, exc: BaseException) -> bool:
-        """The unit's worker died. Returns True if it should run again, else records a failure."""
-        reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-        if self.attempts[unit_id] <= self.retries:
+        """The unit's worker died under it. True if it should run again, else record a failure."""
+        self.deaths[unit_id] += 1
+        reason = _reason(exc)
+        if self.deaths[unit_id] <= self.retries:
             self.progress.retry(unit_id, f"worker lost ({reason})")
             return True
         self.failures[unit_id] = UnitFailure(
             unit_id,
             "worker-lost",
             type(exc).__name__,
-            f"worker lost on every attempt; last: {reason}",
+            f"its worker died on {self.deaths[unit_id]} runs (1 + retries={self.retries}); "
+            f"last: {reason}",
             "",
             self.attempts[unit_id],
         )
         self.progress.advance(unit_id, False)
         return False
+
+    def suspect(self, unit_id: str, exc: BaseException, n_running: int) -> None:
+        """The pool broke while this and other units ran: unknown culprit, nobody is charged."""
+        self.progress.retry(
+            unit_id,
+            f"a worker died while {n_running} units ran ({_reason(exc)}); rerunning each alone",
+        )
 
     def result(self, executor: str, elapsed_s: float) -> RunResult:
         ids = [u.unit_id for u in self.units]
@@ -514,6 +527,10 @@ class _Ledger:
             executor=executor,
             elapsed_s=elapsed_s,
         )
+
+
+def _reason(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
 
 def _run_in_process(ledger: _Ledger) -> None:
@@ -529,52 +546,98 @@ def _mp_context() -> multiprocessing.context.BaseContext:
     return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
+_Casualties = list[tuple[WorkUnit, BaseException]]
+
+
+def _drain(
+    pool: cf.ProcessPoolExecutor,
+    ledger: _Ledger,
+    queue: deque[WorkUnit],
+    suspects: deque[WorkUnit],
+    workers: int,
+) -> tuple[_Casualties, bool]:
+    """Feed ``pool`` until the work runs out or the pool breaks.
+
+    Suspects run one at a time with nothing else in flight; other units up to ``workers`` at a
+    time, so every unit in flight is running. Returns the units that were in flight when the pool
+    broke (with the exception), and whether it broke.
+    """
+    in_flight: dict[cf.Future[_Outcome], WorkUnit] = {}
+    solo: cf.Future[_Outcome] | None = None  # a suspect's future: nothing else may run with it
+    casualties: _Casualties = []
+    broken = False
+    while True:
+        while not broken and solo is None:
+            if suspects:
+                source, limit = suspects, 1
+            elif queue:
+                source, limit = queue, workers
+            else:
+                break
+            if len(in_flight) >= limit:
+                break
+            unit = source.popleft()
+            try:
+                future = pool.submit(_execute, unit)
+            except BrokenProcessPool:
+                source.appendleft(unit)  # never started: not charged
+                broken = True
+                break
+            ledger.started(unit.unit_id)
+            in_flight[future] = unit
+            if source is suspects:
+                solo = future
+        if not in_flight:
+            return casualties, broken
+        done, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
+        for future in done:
+            if future is solo:
+                solo = None
+            unit = in_flight.pop(future)
+            try:
+                outcome = future.result()
+            except BrokenProcessPool as exc:
+                broken = True
+                casualties.append((unit, exc))
+            except Exception as exc:  # e.g. an unpicklable result
+                ledger.errored(unit.unit_id, exc)
+            else:
+                ledger.finished(outcome)
+
+
 def _run_pool(ledger: _Ledger, workers: int) -> None:
     """Run on a local process pool, rebuilding it whenever a worker process dies.
 
-    At most ``workers`` units are in flight, so every in-flight unit is running when the pool
-    breaks. The pool cannot say which process died, so each unit in flight at that moment is
-    charged an attempt and rerun (Dask's scheduler counts "suspicious" tasks the same way).
+    A broken pool cannot say which process died. If one unit was running, it is blamed (charged a
+    death, rerun while deaths <= retries). If several were, none is blamed: each becomes a suspect
+    and is rerun alone, where a death is unambiguous. So a unit that always kills its worker is
+    reported, and the units that happened to run beside it are not.
     """
     ctx = _mp_context()
+    order = {u.unit_id: i for i, u in enumerate(ledger.units)}
     queue: deque[WorkUnit] = deque(ledger.units)
-    while queue:
-        rerun: list[WorkUnit] = []
-        pool = cf.ProcessPoolExecutor(max_workers=min(workers, len(queue)), mp_context=ctx)
-        in_flight: dict[cf.Future[_Outcome], WorkUnit] = {}
-        broken = False
+    suspects: deque[WorkUnit] = deque()
+    idle_breaks = 0
+    while queue or suspects:
+        pool = cf.ProcessPoolExecutor(max_workers=max(1, min(workers, len(queue))), mp_context=ctx)
         try:
-            while in_flight or (queue and not broken):
-                while queue and not broken and len(in_flight) < workers:
-                    unit = queue.popleft()
-                    try:
-                        future = pool.submit(_execute, unit)
-                    except BrokenProcessPool:
-                        queue.appendleft(unit)  # never started: not charged
-                        broken = True
-                        break
-                    ledger.started(unit.unit_id)
-                    in_flight[future] = unit
-                if not in_flight:
-                    break
-                done, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
-                for future in done:
-                    unit = in_flight.pop(future)
-                    try:
-                        outcome = future.result()
-                    except BrokenProcessPool as exc:
-                        broken = True
-                        if ledger.lost(unit.unit_id, exc):
-                            rerun.append(unit)
-                    except Exception as exc:  # e.g. an unpicklable result
-                        ledger.errored(unit.unit_id, exc)
-                    else:
-                        ledger.finished(outcome)
+            casualties, broken = _drain(pool, ledger, queue, suspects, workers)
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
-        # Reruns go first, in the order given, so a retried unit is not starved.
-        order = {u.unit_id: i for i, u in enumerate(ledger.units)}
-        queue.extendleft(sorted(rerun, key=lambda u: order[u.unit_id], reverse=True))
+        if len(casualties) == 1:
+            unit, exc = casualties[0]
+            if ledger.lost(unit.unit_id, exc):
+                suspects.appendleft(unit)
+        else:
+            for unit, exc in sorted(casualties, key=lambda c: order[c[0].unit_id]):
+                ledger.suspect(unit.unit_id, exc, len(casualties))
+                suspects.append(unit)
+        idle_breaks = idle_breaks + 1 if broken and not casualties else 0
+        if idle_breaks >= 3:
+            raise RuntimeError(
+                "the local process pool broke 3 times before running any unit; worker processes "
+                "cannot start (see the errors above)"
+            )
 
 
 def _run_dask(ledger: _Ledger, config: ExecutionConfig) -> None:

@@ -32,9 +32,10 @@ def step_figure(study) -> plt.Figure:
     """Step responses (top row) and the applied inputs (bottom row), one column per subsystem
     — the layout of Figs. 7.2–7.12."""
     subs = list(study.metrics)
-    fig, axes = plt.subplots(2, len(subs), figsize=(3.2 * len(subs), 5.6), squeeze=False,
-                             constrained_layout=True)
-    from quadlab.studies.step import _output_signal, _CASES
+    fig, axes = plt.subplots(
+        2, len(subs), figsize=(3.2 * len(subs), 5.6), squeeze=False, constrained_layout=True
+    )
+    from quadlab.studies.step import _CASES, _output_signal
 
     for j, sub in enumerate(subs):
         res, m = study.runs[sub], study.metrics[sub]
@@ -53,8 +54,16 @@ def step_figure(study) -> plt.Figure:
         ax.grid(alpha=0.3)
         ax2 = axes[1, j]
         ua = res.u_applied[0]
-        key = {"height": 0, "x": 2, "y": 1, "yaw": 3, "roll": 1, "pitch": 2, "roll-rate": 1,
-               "pitch-rate": 2}[sub]
+        key = {
+            "height": 0,
+            "x": 2,
+            "y": 1,
+            "yaw": 3,
+            "roll": 1,
+            "pitch": 2,
+            "roll-rate": 1,
+            "pitch-rate": 2,
+        }[sub]
         ax2.plot(res.time, ua[:, key], lw=1.2, color="tab:red")
         ax2.set_xlabel("time (s)")
         ax2.set_ylabel(f"applied {_INPUT_LABELS[key]}")
@@ -69,8 +78,9 @@ _BEHAVIOUR = {"settled": 0, "oscillatory": 1, "unstable": 2}
 def robustness_map(study) -> plt.Figure:
     """Grid of mass × inertia scales: colour = behaviour, ✓ = meets every criterion, text =
     worst position settling time."""
-    fig, ax = plt.subplots(figsize=(1.1 * len(study.inertia_scales) + 2.2, 3.2),
-                           constrained_layout=True)
+    fig, ax = plt.subplots(
+        figsize=(1.1 * len(study.inertia_scales) + 2.2, 3.2), constrained_layout=True
+    )
     beh = np.vectorize(_BEHAVIOUR.get)(study.grid("behaviour")).astype(float)
     cmap = ListedColormap(["#4c9f70", "#e3b23c", "#c2443d"])
     ax.imshow(beh, cmap=cmap, vmin=-0.5, vmax=2.5, aspect="auto", origin="lower")
@@ -81,15 +91,16 @@ def robustness_map(study) -> plt.Figure:
             ts = [a["settling_time_s"] for k, a in c["axes"].items() if k != "yaw"]
             worst = None if any(t is None for t in ts) else max(ts)
             txt = ("✓ " if c["meets_criteria"] else "✗ ") + (
-                "—" if worst is None else f"{worst:.1f} s")
+                "—" if worst is None else f"{worst:.1f} s"
+            )
             ax.text(j, i, txt, ha="center", va="center", fontsize=8, color="white")
-    ax.set_xticks(range(len(study.inertia_scales)),
-                  [f"×{s:g}" for s in study.inertia_scales])
+    ax.set_xticks(range(len(study.inertia_scales)), [f"×{s:g}" for s in study.inertia_scales])
     ax.set_yticks(range(len(study.mass_scales)), [f"×{s:g}" for s in study.mass_scales])
     ax.set_xlabel("inertia scale (–)")
     ax.set_ylabel("mass scale (–)")
-    ax.set_title(f"{study.architecture}: green settled, amber oscillatory, red unstable",
-                 fontsize=9)
+    ax.set_title(
+        f"{study.architecture}: green settled, amber oscillatory, red unstable", fontsize=9
+    )
     return fig
 
 
@@ -111,8 +122,7 @@ def robustness_responses(study) -> plt.Figure:
     ax.set_xlabel("time (s)")
     ax.set_ylabel("yaw ramp error (deg)")
     ax.grid(alpha=0.3)
-    fig.suptitle(f"{study.architecture}: {res.n_vehicles} plants, mass × inertia grid",
-                 fontsize=10)
+    fig.suptitle(f"{study.architecture}: {res.n_vehicles} plants, mass × inertia grid", fontsize=10)
     return fig
 
 

@@ -36,8 +36,14 @@ from quadlab.sim.result import SimResult
 from quadlab.sim.simulate import simulate
 from quadlab.studies.criteria import CRITERIA
 
-__all__ = ["DEFAULT_MASS_SCALES", "DEFAULT_INERTIA_SCALES", "RobustnessStudy", "run_robustness",
-           "TAIL_S", "analyse_cell"]
+__all__ = [
+    "DEFAULT_MASS_SCALES",
+    "DEFAULT_INERTIA_SCALES",
+    "RobustnessStudy",
+    "run_robustness",
+    "TAIL_S",
+    "analyse_cell",
+]
 
 DEFAULT_MASS_SCALES = (0.5, 1.0, 1.5)
 DEFAULT_INERTIA_SCALES = (0.25, 0.5, 1.0, 1.5, 2.0, 4.0)
@@ -57,10 +63,18 @@ def _axis_metrics(t, y, target, crit, tail):
     sse = float(np.mean(target - y[tail]))
     band = 0.02 * abs(target)
     swing = float(np.ptp(y[tail]))
-    meets = (ts is not None and ts < crit.settling_time_s and info.overshoot_percent < crit.overshoot_percent
-             and abs(sse) <= crit.steady_state_fraction * abs(target))
-    return {"overshoot_percent": float(info.overshoot_percent), "settling_time_s": ts,
-            "steady_state_error": sse, "meets_criteria": bool(meets)}, swing > 2 * band
+    meets = (
+        ts is not None
+        and ts < crit.settling_time_s
+        and info.overshoot_percent < crit.overshoot_percent
+        and abs(sse) <= crit.steady_state_fraction * abs(target)
+    )
+    return {
+        "overshoot_percent": float(info.overshoot_percent),
+        "settling_time_s": ts,
+        "steady_state_error": sse,
+        "meets_criteria": bool(meets),
+    }, swing > 2 * band
 
 
 def _yaw_metrics(t, err, tail):
@@ -77,9 +91,13 @@ def _yaw_metrics(t, err, tail):
     else:
         ts = float(t[outside[-1] + 1])
     meets = ts is not None and ts < CRITERIA["yaw"].settling_time_s
-    return {"overshoot_percent": None, "settling_time_s": ts, "steady_state_error": lag,
-            "max_abs_error": float(np.max(np.abs(err))), "meets_criteria": bool(meets)}, bool(
-                np.ptp(err[tail]) > 2 * band)
+    return {
+        "overshoot_percent": None,
+        "settling_time_s": ts,
+        "steady_state_error": lag,
+        "max_abs_error": float(np.max(np.abs(err))),
+        "meets_criteria": bool(meets),
+    }, bool(np.ptp(err[tail]) > 2 * band)
 
 
 def analyse_cell(result: SimResult, k: int) -> dict:
@@ -120,36 +138,46 @@ class RobustnessStudy:
     result: SimResult = field(repr=False)
 
     def to_dict(self) -> dict:
-        return {"architecture": self.architecture, "mass_scales": list(self.mass_scales),
-                "inertia_scales": list(self.inertia_scales), "cells": self.cells}
+        return {
+            "architecture": self.architecture,
+            "mass_scales": list(self.mass_scales),
+            "inertia_scales": list(self.inertia_scales),
+            "cells": self.cells,
+        }
 
     def grid(self, key: str = "behaviour") -> np.ndarray:
         """Cell values as a (len(mass_scales), len(inertia_scales)) array."""
         vals = [c[key] for c in self.cells]
-        return np.array(vals, dtype=object).reshape(len(self.mass_scales),
-                                                    len(self.inertia_scales))
+        return np.array(vals, dtype=object).reshape(len(self.mass_scales), len(self.inertia_scales))
 
 
-def grid_plant(nominal: VehicleParams, mass_scales: Sequence[float],
-               inertia_scales: Sequence[float]):
+def grid_plant(
+    nominal: VehicleParams, mass_scales: Sequence[float], inertia_scales: Sequence[float]
+):
     """The plants of the grid, mass-major: cell ``i·len(inertia) + j``."""
     return stack_params([nominal.scaled(m, i) for m in mass_scales for i in inertia_scales])
 
 
-def run_robustness(architecture: str, params: VehicleParams | None = None,
-                   mass_scales: Sequence[float] = DEFAULT_MASS_SCALES,
-                   inertia_scales: Sequence[float] = DEFAULT_INERTIA_SCALES,
-                   dt: float = DEFAULT_DT, weights=None,
-                   duration_s: float = DURATION_S) -> RobustnessStudy:
+def run_robustness(
+    architecture: str,
+    params: VehicleParams | None = None,
+    mass_scales: Sequence[float] = DEFAULT_MASS_SCALES,
+    inertia_scales: Sequence[float] = DEFAULT_INERTIA_SCALES,
+    dt: float = DEFAULT_DT,
+    weights=None,
+    duration_s: float = DURATION_S,
+    integrator: str = "backward",
+) -> RobustnessStudy:
     """Run the grid for one architecture as one batched simulation and analyse every cell."""
     nominal = VehicleParams.ardrone2() if params is None else params
     if len(mass_scales) == 0 or len(inertia_scales) == 0:
         raise ValueError("mass_scales and inertia_scales must each hold at least one value")
     plant = grid_plant(nominal, mass_scales, inertia_scales)
-    ctrl = make_controller(architecture, nominal, dt, weights)
+    ctrl = make_controller(architecture, nominal, dt, weights, integrator)
     res = simulate(ctrl, plant, robustness_reference(STEP_M, YAW_RATE), duration_s)
     cells = []
     for k, (ms, js) in enumerate((m, i) for m in mass_scales for i in inertia_scales):
         cells.append({"mass_scale": float(ms), "inertia_scale": float(js), **analyse_cell(res, k)})
-    return RobustnessStudy(architecture, tuple(map(float, mass_scales)),
-                           tuple(map(float, inertia_scales)), cells, res)
+    return RobustnessStudy(
+        architecture, tuple(map(float, mass_scales)), tuple(map(float, inertia_scales)), cells, res
+    )

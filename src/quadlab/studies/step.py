@@ -67,20 +67,42 @@ STEP_CASES = {
 # design, Table 7.3); fl-dynamic and fl-cascade reuse fl-static's yaw (Table 7.12). The thesis
 # prints no separate x/y steps for fl-dynamic and fl-cascade, nor a pitch-rate step.
 THESIS_STEP: dict[str, dict[str, tuple[float, float, str]]] = {
-    "lqr-single": {"height": (0.00, 5.62, "7.3"), "x": (0.00, 5.76, "7.3"),
-                   "y": (0.00, 5.78, "7.3"), "yaw": (0.00, 2.81, "7.3")},
-    "lqr-cascade": {"height": (0.00, 5.62, "7.3"), "yaw": (0.00, 2.81, "7.3"),
-                    "roll": (1.79, 0.63, "7.6"), "pitch": (1.79, 0.63, "7.6"),
-                    "x": (0.00, 5.72, "7.9"), "y": (0.00, 5.73, "7.9")},
-    "fl-static": {"height": (0.00, 4.32, "7.12"), "roll": (0.00, 0.73, "7.12"),
-                  "pitch": (0.00, 0.73, "7.12"), "yaw": (0.00, 0.81, "7.12"),
-                  "x": (1.80, 3.36, "7.15"), "y": (1.80, 3.36, "7.15")},
-    "fl-static-noint": {"height": (0.00, 4.36, "7.26"), "roll": (0.00, 0.68, "7.26"),
-                        "pitch": (0.00, 0.68, "7.26"), "yaw": (0.00, 0.83, "7.26"),
-                        "x": (1.82, 3.23, "7.26"), "y": (1.82, 3.23, "7.26")},
+    "lqr-single": {
+        "height": (0.00, 5.62, "7.3"),
+        "x": (0.00, 5.76, "7.3"),
+        "y": (0.00, 5.78, "7.3"),
+        "yaw": (0.00, 2.81, "7.3"),
+    },
+    "lqr-cascade": {
+        "height": (0.00, 5.62, "7.3"),
+        "yaw": (0.00, 2.81, "7.3"),
+        "roll": (1.79, 0.63, "7.6"),
+        "pitch": (1.79, 0.63, "7.6"),
+        "x": (0.00, 5.72, "7.9"),
+        "y": (0.00, 5.73, "7.9"),
+    },
+    "fl-static": {
+        "height": (0.00, 4.32, "7.12"),
+        "roll": (0.00, 0.73, "7.12"),
+        "pitch": (0.00, 0.73, "7.12"),
+        "yaw": (0.00, 0.81, "7.12"),
+        "x": (1.80, 3.36, "7.15"),
+        "y": (1.80, 3.36, "7.15"),
+    },
+    "fl-static-noint": {
+        "height": (0.00, 4.36, "7.26"),
+        "roll": (0.00, 0.68, "7.26"),
+        "pitch": (0.00, 0.68, "7.26"),
+        "yaw": (0.00, 0.83, "7.26"),
+        "x": (1.82, 3.23, "7.26"),
+        "y": (1.82, 3.23, "7.26"),
+    },
     "fl-dynamic": {"height": (0.10, 3.74, "7.18"), "yaw": (0.00, 0.81, "7.12")},
-    "fl-cascade": {"roll-rate": (0.00, 0.43, "7.21"), "height": (0.47, 3.94, "7.24"),
-                   "yaw": (0.00, 0.81, "7.12")},
+    "fl-cascade": {
+        "roll-rate": (0.00, 0.43, "7.21"),
+        "height": (0.47, 3.94, "7.24"),
+        "yaw": (0.00, 0.81, "7.12"),
+    },
 }
 
 # Index into the recorded signals for each stepped output.
@@ -141,10 +163,16 @@ def _output_signal(result: SimResult, case: StepCase) -> np.ndarray:
     return euler_rates(x)[:, col]
 
 
-def run_step_case(architecture: str, case: StepCase, params: VehicleParams,
-                  dt: float = DEFAULT_DT, weights=None) -> tuple[StepMetrics, SimResult]:
+def run_step_case(
+    architecture: str,
+    case: StepCase,
+    params: VehicleParams,
+    dt: float = DEFAULT_DT,
+    weights=None,
+    integrator: str = "backward",
+) -> tuple[StepMetrics, SimResult]:
     """Simulate one step and measure it (2 % settling band, Chapter 7 criteria)."""
-    ctrl = make_controller(architecture, params, dt, weights)
+    ctrl = make_controller(architecture, params, dt, weights, integrator)
     target = np.zeros(4)
     kind, key = case.channel
     if kind == "ref":
@@ -167,8 +195,11 @@ def run_step_case(architecture: str, case: StepCase, params: VehicleParams,
         and not res.diverged.any()
     )
     th = THESIS_STEP.get(architecture, {}).get(case.subsystem)
-    thesis = None if th is None else {"overshoot_percent": th[0], "settling_time_s": th[1],
-                                      "table": th[2]}
+    thesis = (
+        None
+        if th is None
+        else {"overshoot_percent": th[0], "settling_time_s": th[1], "table": th[2]}
+    )
     flags = res.controller_flags.get("fl_fallback")
     m = StepMetrics(
         subsystem=case.subsystem,
@@ -185,13 +216,20 @@ def run_step_case(architecture: str, case: StepCase, params: VehicleParams,
     return m, res
 
 
-def run_step_study(architecture: str, params: VehicleParams | None = None,
-                   dt: float = DEFAULT_DT, weights=None) -> StepStudy:
+def run_step_study(
+    architecture: str,
+    params: VehicleParams | None = None,
+    dt: float = DEFAULT_DT,
+    weights=None,
+    integrator: str = "backward",
+) -> StepStudy:
     """Every subsystem of :data:`STEP_CASES` for one architecture."""
     if architecture not in STEP_CASES:
         raise ValueError(f"unknown architecture {architecture!r}; allowed: {list(STEP_CASES)}")
     params = VehicleParams.ardrone2() if params is None else params
     metrics, runs = {}, {}
     for sub in STEP_CASES[architecture]:
-        metrics[sub], runs[sub] = run_step_case(architecture, _CASES[sub], params, dt, weights)
+        metrics[sub], runs[sub] = run_step_case(
+            architecture, _CASES[sub], params, dt, weights, integrator
+        )
     return StepStudy(architecture, metrics, runs)

@@ -172,6 +172,10 @@ def _env(
             raise TypeError(
                 f"params must be a VehicleParams or VehicleBatch, got {type(params).__name__}"
             )
+        if isinstance(params, VehicleBatch) and params.size != n:
+            raise ValueError(
+                f"params is a VehicleBatch of {params.size} vehicles but the batch has {n} rows"
+            )
         env.update(zip(("m", "Ix", "Iy", "Iz", "g"), param_rows(params, n), strict=True))
     return env, batch, n
 

@@ -1,0 +1,328 @@
+"""The sampled-data closed loop of Fig. 7.1: feedback → controller → actuation → plant.
+
+Timing (Section 7, ``dt`` = 0.01 s; the plant substep is 1 ms). At each sample ``t_k = k·dt``:
+
+1. ``feedback.observe(t_k, x_k, u_{k-1}, rng)`` gives the controller its estimate;
+2. ``controller.step(t_k, estimate, r_k)`` returns the commanded ``[T, τφ, τθ, τψ]``;
+3. :func:`~quadlab.model.actuation.actuate` turns it into per-rotor PWM with saturation
+   (eqs. 3.8, A.1, A.3) and the force and moments the rotors actually produce;
+4. the plant (eqs. 3.11–3.13) is integrated by RK4 substeps from ``t_k`` to ``t_{k+1}`` with that
+   applied input held (zero-order hold).
+
+The last sample ``t_{K-1}`` is observed, controlled and actuated too (so every signal has K
+samples) but not integrated further.
+
+The controller is built by the caller from a nominal vehicle; the simulator passes it only
+estimates and references, never the plant's parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from quadlab.constants import DEFAULT_SUBSTEP, STATE_NAMES
+from quadlab.control.base import Controller, Feedback, StateEstimate
+from quadlab.model.actuation import actuate
+from quadlab.model.dynamics import param_rows
+from quadlab.model.params import VehicleBatch, VehicleParams, as_batch
+from quadlab.sim.feedback import TrueStateFeedback
+from quadlab.sim.integrate import (
+    DIVERGENCE_CAUSES,
+    DivergenceBounds,
+    advance_rows,
+    substeps_per_period,
+)
+from quadlab.sim.references import Reference, sample_reference
+from quadlab.sim.result import SimResult
+
+__all__ = ["simulate", "ReportsFlags", "n_samples"]
+
+_COMMAND_NONFINITE = DIVERGENCE_CAUSES.index("command-nonfinite")
+
+
+@runtime_checkable
+class ReportsFlags(Protocol):
+    """Optional controller extension: per-vehicle boolean flags after each ``step``.
+
+    ``last_flags`` maps a flag name to an ``(N,)`` bool array describing the command just
+    returned (e.g. ``{"singular": ...}`` where a feedback-linearizing law fell back because its
+    decoupling matrix was singular). The simulator reads it right after every ``step`` and
+    records each flag as ``(N, K)`` in :attr:`SimResult.controller_flags`. The set of names must
+    not change during a run.
+    """
+
+    @property
+    def last_flags(self) -> Mapping[str, np.ndarray]: ...
+
+
+def n_samples(t_final: float, dt: float) -> int:
+    """Number of samples ``K`` of a run of ``t_final`` s at period ``dt`` (``t_final/dt + 1``).
+
+    ``t_final`` must be a finite, non-negative integer multiple of ``dt`` (to a relative 1e-9).
+    """
+    if not (isinstance(t_final, int | float | np.floating) and math.isfinite(t_final)):
+        raise ValueError(f"t_final must be a finite number of seconds, got {t_final!r}")
+    if t_final < 0.0:
+        raise ValueError(f"t_final must be >= 0 s, got {t_final}")
+    n = round(t_final / dt)
+    if abs(n * dt - t_final) > 1e-9 * max(t_final, dt):
+        raise ValueError(
+            f"t_final={t_final} s must be an integer multiple of the control period dt={dt} s"
+        )
+    return n + 1
+
+
+def _initial_state(x0, plant: VehicleParams | VehicleBatch) -> np.ndarray:
+    n_plant = plant.size if isinstance(plant, VehicleBatch) else None
+    if x0 is None:
+        x = np.zeros((n_plant or 1, 12))
+    else:
+        x = np.array(x0, dtype=float)
+        if x.shape == (12,):
+            x = np.tile(x, (n_plant or 1, 1))
+        elif x.ndim != 2 or x.shape[1] != 12:
+            raise ValueError(f"x0 must have shape (12,) or (N, 12), got {x.shape}")
+        elif n_plant is not None and x.shape[0] != n_plant:
+            raise ValueError(
+                f"x0 has {x.shape[0]} vehicles but the plant VehicleBatch has {n_plant}"
+            )
+    bad = ~np.isfinite(x)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise ValueError(
+            f"initial state x0 is not finite: vehicle {i}, state {STATE_NAMES[j]!r} = {x[i, j]}"
+        )
+    return np.ascontiguousarray(x)
+
+
+def _check_plant(batch: VehicleBatch) -> None:
+    # VehicleParams validates itself; this guards against objects altered after construction,
+    # so that a NaN can never enter the integrator silently.
+    for name in ("m", "Ix", "Iy", "Iz", "g", "L", "c", "poly_array", "pwm_min", "pwm_max"):
+        arr = np.asarray(getattr(batch, name), dtype=float)
+        bad = ~np.isfinite(arr.reshape(arr.shape[0], -1)).all(axis=1)
+        if bad.any():
+            raise ValueError(
+                f"plant parameter {name!r} of vehicle {int(np.argmax(bad))} is not finite"
+            )
+
+
+def _read_flags(controller, names: tuple[str, ...] | None, n: int) -> dict[str, np.ndarray]:
+    flags = controller.last_flags
+    if names is not None and tuple(flags) != names:
+        raise ValueError(
+            f"controller {controller.name!r} changed its flag names from {list(names)} "
+            f"to {list(flags)} during the run"
+        )
+    out = {}
+    for key, value in flags.items():
+        arr = np.array(value)
+        if arr.shape != (n,) or arr.dtype != bool:
+            raise ValueError(
+                f"controller {controller.name!r} flag {key!r} must be a bool array of shape "
+                f"({n},), got {arr.dtype} {arr.shape}"
+            )
+        out[key] = arr
+    return out
+
+
+def _batch_first(a: np.ndarray) -> np.ndarray:
+    # (K, N, ...) storage seen as (N, K, ...): a view, no copy. A contiguous copy would touch
+    # as much fresh memory again as the whole run recorded (a fifth of a 2 s, 1000-vehicle run).
+    return np.swapaxes(a, 0, 1)
+
+
+def simulate(
+    controller: Controller,
+    plant: VehicleParams | VehicleBatch,
+    reference: Reference,
+    t_final: float,
+    x0=None,
+    *,
+    feedback: Feedback | None = None,
+    substep: float = DEFAULT_SUBSTEP,
+    seed: int | None = None,
+    bounds: DivergenceBounds | None = None,
+) -> SimResult:
+    """Run the sampled-data closed loop for N vehicles at once.
+
+    Parameters
+    ----------
+    controller : Controller
+        Built from a *nominal* vehicle by the caller. Its period ``controller.dt`` (s) is the
+        control period of the loop and must be an integer multiple of ``substep``. If it has a
+        ``last_flags`` attribute (:class:`ReportsFlags`) the flags are recorded.
+    plant : VehicleParams or VehicleBatch
+        The simulated vehicle(s): one for all, or one per vehicle (e.g. a robustness grid).
+    reference : callable
+        ``reference(t)`` → ``(4,)`` or ``(N, 4)`` ``[x_ref, y_ref, z_ref, ψ_ref]`` (m, rad); see
+        :mod:`quadlab.sim.references`. Evaluated at every sample before the run starts.
+    t_final : float
+        Duration, s; an integer multiple of ``controller.dt``. There are
+        ``K = t_final/dt + 1`` samples.
+    x0 : array_like, shape (12,) or (N, 12), optional
+        Initial state of eq. (3.9) (m, rad, m/s, rad/s). Default: at rest at the origin.
+        ``N`` is the size of a VehicleBatch plant, else the rows of ``x0``, else 1.
+    feedback : Feedback, optional
+        What the controller sees; default :class:`~quadlab.sim.feedback.TrueStateFeedback`.
+    substep : float
+        RK4 step of the plant, s (default 1 ms).
+    seed : int, optional
+        Seeds the ``numpy.random.Generator`` handed to the feedback (sensor noise). The entropy
+        actually used is recorded in the result, so a run with ``seed=None`` can be repeated.
+    bounds : DivergenceBounds, optional
+        Divergence limits (default 1e3 m, 1e3 m/s, 1e3 rad/s).
+
+    Returns
+    -------
+    SimResult
+        Every signal at the K samples, batch first. A vehicle whose state leaves ``bounds`` or
+        becomes non-finite at the end of a period, or whose command is non-finite, is frozen:
+        from then on its state and all its recorded signals hold their last accepted values,
+        ``diverged`` is set with the detection time and cause; the other vehicles continue.
+
+    Raises
+    ------
+    ValueError
+        Non-finite initial state, reference or plant parameter (the message names which),
+        inconsistent shapes, or a period that is not a multiple of the substep.
+    TypeError
+        ``controller`` or ``feedback`` does not follow its protocol.
+    """
+    if not isinstance(controller, Controller):
+        raise TypeError(
+            "controller must implement quadlab.control.base.Controller "
+            "(name, dt, reset(estimate, reference), step(t, estimate, reference))"
+        )
+    feedback = TrueStateFeedback() if feedback is None else feedback
+    if not isinstance(feedback, Feedback):
+        raise TypeError(
+            "feedback must implement quadlab.control.base.Feedback "
+            "(name, reset(x0, rng), observe(t, x_true, u_applied, rng))"
+        )
+    bounds = DivergenceBounds() if bounds is None else bounds
+    dt = controller.dt
+    n_sub = substeps_per_period(dt, substep)
+    dt, substep = float(dt), float(substep)
+    K = n_samples(t_final, dt)
+
+    x = _initial_state(x0, plant)
+    N = x.shape[0]
+    batch = as_batch(plant, N)
+    _check_plant(batch)
+    rows = param_rows(batch, N)
+    time = np.arange(K) * dt
+    refs = sample_reference(reference, time, N)  # (K, N, 4), read-only
+    seq = np.random.SeedSequence(seed)
+    rng = np.random.default_rng(seq)
+    limits = (bounds.position_m, bounds.velocity_m_s, bounds.rate_rad_s)
+
+    # Recorded time-major, so each period writes one contiguous block (a vehicle-major write
+    # scatters N small rows over memory: for N = 1000 it cost more than the integration);
+    # the result presents batch-first views of these buffers.
+    states = np.empty((K, N, 12))
+    u_cmd = np.empty((K, N, 4))
+    u_app = np.empty((K, N, 4))
+    pwm = np.empty((K, N, 4))
+    sat = np.empty((K, N, 4), dtype=bool)
+    frozen = np.zeros(N, dtype=bool)
+    t_div = np.full(N, math.inf)
+    cause = np.zeros(N, dtype=np.int64)
+    code = np.zeros(N, dtype=np.int64)
+
+    # Before t0 the vehicles are taken to be held at hover: the "previous" applied input seen
+    # by the feedback at t0, and the command a vehicle holds if its very first one is unusable.
+    u_hold = np.zeros((N, 4))
+    u_hold[:, 0] = rows[0] * rows[4]  # m g
+    u_prev = u_hold.copy()
+
+    has_flags = False  # decided after the first step, when the flags must exist
+    flag_names: tuple[str, ...] | None = None
+    any_frozen = False
+    flags: dict[str, np.ndarray] = {}
+    flag_hold: dict[str, np.ndarray] = {}
+
+    feedback.reset(x.copy(), rng)
+    states[0] = x
+    estimate = feedback.observe(float(time[0]), x, u_prev, rng)
+    if not isinstance(estimate, StateEstimate) or np.shape(estimate.x) != (N, 12):
+        raise TypeError(f"feedback {feedback.name!r} must return a StateEstimate with x (N, 12)")
+    controller.reset(estimate, refs[0])
+
+    for k in range(K):
+        t = float(time[k])
+        if k > 0:
+            estimate = feedback.observe(t, x, u_prev, rng)
+        # A copy: the held command must not alias a buffer the controller reuses.
+        u = np.array(controller.step(t, estimate, refs[k]), dtype=float)
+        if u.shape != (N, 4):
+            raise ValueError(
+                f"controller {controller.name!r} returned shape {u.shape}, expected ({N}, 4)"
+            )
+        if k == 0:
+            has_flags = hasattr(controller, "last_flags")
+        step_flags = _read_flags(controller, flag_names, N) if has_flags else {}
+        if k == 0:
+            flag_names = tuple(step_flags)
+            flags = {key: np.zeros((K, N), dtype=bool) for key in flag_names}
+            flag_hold = {key: np.zeros(N, dtype=bool) for key in flag_names}
+
+        if not np.isfinite(u).all():
+            newly = ~np.isfinite(u).all(axis=1) & ~frozen
+            t_div[newly] = t
+            cause[newly] = _COMMAND_NONFINITE
+            frozen |= newly
+            any_frozen = bool(frozen.any())
+        if any_frozen:
+            u = np.where(frozen[:, None], u_hold, u)
+            step_flags = {key: np.where(frozen, flag_hold[key], v) for key, v in step_flags.items()}
+        u_hold = u
+        flag_hold = step_flags
+
+        act = actuate(u, batch)
+        u_cmd[k] = u
+        u_app[k] = act.u_applied
+        pwm[k] = act.pwm_percent
+        sat[k] = act.saturated
+        for key, v in step_flags.items():
+            flags[key][k] = v
+        if k == K - 1:
+            break
+
+        x_next = np.empty_like(x)
+        u_prev = np.ascontiguousarray(act.u_applied)
+        if advance_rows(x, u_prev, *rows, substep, n_sub, *limits, x_next, code):
+            newly = (code != 0) & ~frozen
+            t_div[newly] = time[k + 1]
+            cause[newly] = code[newly]
+            frozen |= newly
+            any_frozen = bool(frozen.any())
+        if any_frozen:
+            x_next[frozen] = x[frozen]
+        x = x_next
+        states[k + 1] = x
+
+    return SimResult(
+        time=time,
+        states=_batch_first(states),
+        references=_batch_first(refs),
+        u_commanded=_batch_first(u_cmd),
+        u_applied=_batch_first(u_app),
+        pwm_percent=_batch_first(pwm),
+        saturated=_batch_first(sat),
+        diverged=frozen.copy(),
+        diverged_time=t_div,
+        diverged_cause=tuple(DIVERGENCE_CAUSES[c] for c in cause),
+        controller_flags={key: _batch_first(v) for key, v in flags.items()},
+        params=tuple(p.to_dict() for p in batch.members),
+        controller_name=str(controller.name),
+        feedback_name=str(feedback.name),
+        seed=seq.entropy,
+        dt=dt,
+        substep=substep,
+        bounds=bounds.to_dict(),
+    )
