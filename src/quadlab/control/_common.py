@@ -31,17 +31,34 @@ def euler_rates(x: np.ndarray) -> np.ndarray:
 def heading_rotate(vx: np.ndarray, vy: np.ndarray, psi: np.ndarray):
     """Rotate an inertial x–y vector into the heading (yaw-only) frame: ``Rz(ψ)ᵀ v``.
 
-    The linear x and y subsystems (3.38), (3.50), (5.4), (5.7) are written in the body-fixed
-    orientation. The controllers rotate the inertial position *and its integrator* into this
-    frame and then apply each loop's gains. (5.2) and (5.11) as printed rotate the already
-    gained terms instead; since the y loop's gains have the opposite sign to the x loop's
-    (``B = [0, −g]`` in (5.8)), that mixes the loops wrongly once ψ ≠ 0 and diverges on the
-    yaw ramp of Section 7.2. At ψ = 0 both forms agree. The heading rotation is the first two
-    rows of ``ᴮR_I`` at the hover point; it keeps a height error from leaking into pitch and
-    roll through ``sin θ``.
+    The linear x and y subsystems (3.38), (3.50) of lqr-single are written in the body-fixed
+    orientation (they include θ, θ̇ and φ, φ̇), so that controller rotates the inertial position
+    *and its integrator* into this frame and then applies each loop's gains. (5.2) as printed
+    rotates the already gained terms instead; since the y loop's gains have the opposite sign to
+    the x loop's, that mixes the loops wrongly once ψ ≠ 0 and diverges on the yaw ramp of
+    Section 7.2. At ψ = 0 both forms agree. The pure outer loops (5.5), (5.8) of the cascaded
+    architectures are closed on the inertial axes instead (:func:`tilt_references`).
     """
     c, s = np.cos(psi), np.sin(psi)
     return c * vx + s * vy, -s * vx + c * vy
+
+
+def tilt_references(
+    theta_x: np.ndarray, phi_y: np.ndarray, psi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Map inertial-axis outer-loop outputs to body pitch and roll references, ``(θ_ref, φ_ref)``.
+
+    The outer models (5.5) and (5.8) are ``ẍ = g θ`` and ``ÿ = −g φ`` at ψ = 0. Each is closed
+    on its own *inertial* axis — ``theta_x`` is the x loop's output (it asks ``ẍ = g θ_x``) and
+    ``phi_y`` the y loop's (``ÿ = −g φ_y``) — and the asked accelerations are produced at the
+    current heading by inverting the small-angle zero dynamics (5.30)–(5.31),
+    ``ẍ = g(θ cψ + φ sψ)``, ``ÿ = g(θ sψ − φ cψ)``. At ψ = 0 this is exactly (5.11); for a
+    turning vehicle (the 0.1 rad/s yaw ramp of Section 7.2) the x and y responses stay
+    identical instead of coupling through a rotating frame.
+    """
+    c, s = np.cos(psi), np.sin(psi)
+    ax, ay = theta_x, -phi_y  # accelerations asked of each axis, in units of g
+    return c * ax + s * ay, s * ax - c * ay
 
 
 def heading_unrotate(bx: np.ndarray, by: np.ndarray, psi: np.ndarray):

@@ -33,12 +33,10 @@ from quadlab.control._common import (
     check_inputs,
     euler_rates,
     gain_row,
-    heading_rotate,
-    heading_unrotate,
+    tilt_references,
 )
 from quadlab.control.base import StateEstimate
 from quadlab.control.designs import design_architecture
-from quadlab.control.lqr_controllers import body_velocity
 from quadlab.model.params import VehicleParams
 
 __all__ = ["FLStatic", "FLStaticNoInt", "FLDynamic", "FLCascade", "ANGLE_LIMIT_RAD", "THRUST_MIN_N"]
@@ -88,13 +86,8 @@ class _FLBase:
         raise NotImplementedError
 
     def _reset_outer_xy(self, x: np.ndarray) -> None:
-        vb = body_velocity(x)
-        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-        ix, iy = heading_unrotate(
-            bumpless(self.K["x"], px, vb[:, 0]), bumpless(self.K["y"], py, vb[:, 1]), x[:, 5]
-        )
-        self.zeta["x"] = ix
-        self.zeta["y"] = iy
+        self.zeta["x"] = bumpless(self.K["x"], x[:, 0], x[:, 6])
+        self.zeta["y"] = bumpless(self.K["y"], x[:, 1], x[:, 7])
 
     # -- safety -------------------------------------------------------------------------
     def _unsafe(self, x: np.ndarray, eps: np.ndarray | None = None) -> np.ndarray:
@@ -118,18 +111,16 @@ class _FLBase:
         return np.column_stack([T, tau_phi, tau_theta, tau_psi])
 
     def _outer_attitude(self, x: np.ndarray, ref: np.ndarray, integral: bool):
-        """LQR outer loop on the zero dynamics, (5.5) and (5.8): ``(θ_ref, φ_ref)``."""
-        vb = body_velocity(x)
+        """LQR outer loops on the zero dynamics, (5.5) and (5.8), closed on the inertial axes
+        (:func:`~quadlab.control._common.tilt_references`): ``(θ_ref, φ_ref)`` in rad."""
         Kx, Ky = self.K["x"], self.K["y"]
         if integral:
-            px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-            zx, zy = heading_rotate(self.zeta["x"], self.zeta["y"], x[:, 5])
-            theta_ref = -(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * zx)
-            phi_ref = -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * zy)
+            theta_x = -(Kx[0] * x[:, 0] + Kx[1] * x[:, 6] + Kx[2] * self.zeta["x"])
+            phi_y = -(Ky[0] * x[:, 1] + Ky[1] * x[:, 7] + Ky[2] * self.zeta["y"])
         else:
-            ex, ey = heading_rotate(x[:, 0] - ref[:, 0], x[:, 1] - ref[:, 1], x[:, 5])
-            theta_ref = -(Kx[0] * ex + Kx[1] * vb[:, 0])
-            phi_ref = -(Ky[0] * ey + Ky[1] * vb[:, 1])
+            theta_x = -(Kx[0] * (x[:, 0] - ref[:, 0]) + Kx[1] * x[:, 6])
+            phi_y = -(Ky[0] * (x[:, 1] - ref[:, 1]) + Ky[1] * x[:, 7])
+        theta_ref, phi_ref = tilt_references(theta_x, phi_y, x[:, 5])
         theta_ref = np.full_like(theta_ref, self.inner_override.get("theta", theta_ref))
         phi_ref = np.full_like(phi_ref, self.inner_override.get("phi", phi_ref))
         return theta_ref, phi_ref

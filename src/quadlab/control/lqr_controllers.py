@@ -24,6 +24,7 @@ from quadlab.control._common import (
     gain_row,
     heading_rotate,
     heading_unrotate,
+    tilt_references,
 )
 from quadlab.control.base import StateEstimate
 from quadlab.control.designs import ArchitectureDesign, design_architecture
@@ -77,17 +78,6 @@ class _LinearBase:
     def _reset_xy(self, x: np.ndarray, rates: np.ndarray, vb: np.ndarray) -> None:
         raise NotImplementedError
 
-    def _set_xy(self, x: np.ndarray, zx: np.ndarray, zy: np.ndarray) -> None:
-        ix, iy = heading_unrotate(zx, zy, x[:, 5])
-        self.zeta["x"] = ix
-        self.zeta["y"] = iy
-
-    def _heading_xy(self, x: np.ndarray):
-        """Position and its integrator in the heading frame."""
-        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-        zx, zy = heading_rotate(self.zeta["x"], self.zeta["y"], x[:, 5])
-        return px, py, zx, zy
-
     def _height_yaw(self, x: np.ndarray, rates: np.ndarray):
         """(5.1) and (5.3): thrust (N) and yaw moment (N·m)."""
         Kz, Kp = self.K["height"], self.K["yaw"]
@@ -101,6 +91,17 @@ class LQRSingleLoop(_LinearBase):
 
     name = "lqr-single"
     integrators = ("x", "y", "z", "psi")
+
+    def _set_xy(self, x: np.ndarray, zx: np.ndarray, zy: np.ndarray) -> None:
+        ix, iy = heading_unrotate(zx, zy, x[:, 5])
+        self.zeta["x"] = ix
+        self.zeta["y"] = iy
+
+    def _heading_xy(self, x: np.ndarray):
+        """Position and its integrator in the heading frame."""
+        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
+        zx, zy = heading_rotate(self.zeta["x"], self.zeta["y"], x[:, 5])
+        return px, py, zx, zy
 
     def _reset_xy(self, x, rates, vb):
         px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
@@ -136,18 +137,18 @@ class LQRCascade(_LinearBase):
     integrators = ("x", "y", "z", "psi", "phi", "theta")
 
     def _reset_xy(self, x, rates, vb):
-        px, py = heading_rotate(x[:, 0], x[:, 1], x[:, 5])
-        self._set_xy(x, bumpless(self.K["x"], px, vb[:, 0]), bumpless(self.K["y"], py, vb[:, 1]))
+        self.zeta["x"] = bumpless(self.K["x"], x[:, 0], x[:, 6])
+        self.zeta["y"] = bumpless(self.K["y"], x[:, 1], x[:, 7])
         self.zeta["phi"] = bumpless(self.K["roll"], x[:, 3], rates[:, 0])
         self.zeta["theta"] = bumpless(self.K["pitch"], x[:, 4], rates[:, 1])
 
     def attitude_references(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The outer loops (5.5), (5.8): ``(θ_ref, φ_ref)`` in rad, shape (N,) each."""
-        vb = body_velocity(x)
+        """The outer loops (5.5), (5.8) on the inertial axes (see
+        :func:`~quadlab.control._common.tilt_references`): ``(θ_ref, φ_ref)`` in rad."""
         Kx, Ky = self.K["x"], self.K["y"]
-        px, py, zx, zy = self._heading_xy(x)
-        theta_ref = -(Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * zx)
-        phi_ref = -(Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * zy)
+        theta_x = -(Kx[0] * x[:, 0] + Kx[1] * x[:, 6] + Kx[2] * self.zeta["x"])
+        phi_y = -(Ky[0] * x[:, 1] + Ky[1] * x[:, 7] + Ky[2] * self.zeta["y"])
+        theta_ref, phi_ref = tilt_references(theta_x, phi_y, x[:, 5])
         theta_ref = np.full_like(theta_ref, self.inner_override.get("theta", theta_ref))
         phi_ref = np.full_like(phi_ref, self.inner_override.get("phi", phi_ref))
         return theta_ref, phi_ref

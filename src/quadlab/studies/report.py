@@ -307,8 +307,10 @@ class Ranking:
         entries = tuple((str(n), float(v)) for n, v in self.entries)
         if not entries:
             raise ValueError("Ranking.entries must not be empty")
+        if isinstance(self.decimals, bool) or not isinstance(self.decimals, int):
+            raise ValueError(f"Ranking.decimals must be an int in 0..12, got {self.decimals!r}")
         if not 0 <= self.decimals <= 12:
-            raise ValueError(f"Ranking.decimals must be in 0..12, got {self.decimals!r}")
+            raise ValueError(f"Ranking.decimals must be an int in 0..12, got {self.decimals!r}")
         object.__setattr__(self, "entries", entries)
 
     def ordered(self) -> tuple[tuple[str, float], ...]:
