@@ -75,12 +75,18 @@ def bumpless(K: np.ndarray, *signals: np.ndarray) -> np.ndarray:
     with the reference entering only through the integrator (Fig. 4.2), a zero integrator
     would otherwise pull the vehicle towards the origin.
     """
-    acc = sum(k * s for k, s in zip(K[:-1], signals, strict=True))
-    return -acc / K[-1]
+    if len(signals) != K.shape[-1] - 1:
+        raise ValueError(f"bumpless: {len(signals)} signals for a gain of {K.shape[-1]} entries")
+    acc = sum(K[..., j] * s for j, s in enumerate(signals))
+    return -acc / K[..., -1]
 
 
 def gain_row(design: SubsystemDesign) -> np.ndarray:
-    """The single row of ``K̄`` (4.23) as a 1-D array."""
+    """The single row of ``K̄`` (4.23) as a 1-D array.
+
+    Controllers index gains as ``K[..., i]``, so a ``(N, n)`` array of per-vehicle gains (one
+    candidate design per vehicle, as ``quadlab tune`` evaluates them) works the same way.
+    """
     K = np.asarray(design.K)
     if K.shape[0] != 1:
         raise ValueError(f"{design.name}: expected a single-input gain, got shape {K.shape}")

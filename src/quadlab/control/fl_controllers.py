@@ -104,9 +104,9 @@ class _FLBase:
         """Level-and-hover command for every row (used where :meth:`_unsafe`)."""
         p = self.params
         Kf, Kt, Kp = self._fallback_K["roll"], self._fallback_K["pitch"], self._fallback_K["yaw"]
-        tau_phi = -p.Ix * (Kf[0] * x[:, 3] + Kf[1] * rates[:, 0])
-        tau_theta = -p.Iy * (Kt[0] * x[:, 4] + Kt[1] * rates[:, 1])
-        tau_psi = -p.Iz * Kp[1] * rates[:, 2]
+        tau_phi = -p.Ix * (Kf[..., 0] * x[:, 3] + Kf[..., 1] * rates[:, 0])
+        tau_theta = -p.Iy * (Kt[..., 0] * x[:, 4] + Kt[..., 1] * rates[:, 1])
+        tau_psi = -p.Iz * Kp[..., 1] * rates[:, 2]
         T = np.full(x.shape[0], p.m * p.g)
         return np.column_stack([T, tau_phi, tau_theta, tau_psi])
 
@@ -115,11 +115,11 @@ class _FLBase:
         (:func:`~quadlab.control._common.tilt_references`): ``(θ_ref, φ_ref)`` in rad."""
         Kx, Ky = self.K["x"], self.K["y"]
         if integral:
-            theta_x = -(Kx[0] * x[:, 0] + Kx[1] * x[:, 6] + Kx[2] * self.zeta["x"])
-            phi_y = -(Ky[0] * x[:, 1] + Ky[1] * x[:, 7] + Ky[2] * self.zeta["y"])
+            theta_x = -(Kx[..., 0] * x[:, 0] + Kx[..., 1] * x[:, 6] + Kx[..., 2] * self.zeta["x"])
+            phi_y = -(Ky[..., 0] * x[:, 1] + Ky[..., 1] * x[:, 7] + Ky[..., 2] * self.zeta["y"])
         else:
-            theta_x = -(Kx[0] * (x[:, 0] - ref[:, 0]) + Kx[1] * x[:, 6])
-            phi_y = -(Ky[0] * (x[:, 1] - ref[:, 1]) + Ky[1] * x[:, 7])
+            theta_x = -(Kx[..., 0] * (x[:, 0] - ref[:, 0]) + Kx[..., 1] * x[:, 6])
+            phi_y = -(Ky[..., 0] * (x[:, 1] - ref[:, 1]) + Ky[..., 1] * x[:, 7])
         theta_ref, phi_ref = tilt_references(theta_x, phi_y, x[:, 5])
         theta_ref = np.full_like(theta_ref, self.inner_override.get("theta", theta_ref))
         phi_ref = np.full_like(phi_ref, self.inner_override.get("phi", phi_ref))
@@ -161,9 +161,9 @@ class FLStatic(_FLBase):
         for col, (sub, y, dy, r, zname) in enumerate(chains):
             K = self.K[sub]
             if self.integral:
-                v[:, col] = -(K[0] * y + K[1] * dy + K[2] * self.zeta[zname])
+                v[:, col] = -(K[..., 0] * y + K[..., 1] * dy + K[..., 2] * self.zeta[zname])
             else:
-                v[:, col] = -(K[0] * (y - r) + K[1] * dy)
+                v[:, col] = -(K[..., 0] * (y - r) + K[..., 1] * dy)
         u = self._fallback(x, rates)
         ok = ~bad
         if ok.any():
@@ -236,13 +236,13 @@ class FLDynamic(_FLBase):
         v = np.empty((x.shape[0], 4))
         for i, name in enumerate(("x", "y", "z")):
             v[:, i] = -(
-                Kh[0] * x[:, i]
-                + Kh[1] * x[:, 6 + i]
-                + Kh[2] * acc[:, i]
-                + Kh[3] * jerk[:, i]
-                + Kh[4] * self.zeta[name]
+                Kh[..., 0] * x[:, i]
+                + Kh[..., 1] * x[:, 6 + i]
+                + Kh[..., 2] * acc[:, i]
+                + Kh[..., 3] * jerk[:, i]
+                + Kh[..., 4] * self.zeta[name]
             )
-        v[:, 3] = -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self.zeta["psi"])
+        v[:, 3] = -(Kp[..., 0] * x[:, 5] + Kp[..., 1] * rates[:, 2] + Kp[..., 2] * self.zeta["psi"])
         u = self._fallback(x, rates)
         ok = ~bad
         chidot = np.zeros(x.shape[0])
@@ -297,7 +297,7 @@ class FLCascade(_FLBase):
         vp = np.empty((x.shape[0], 3))
         for i, name in enumerate(("x", "y", "z")):
             vp[:, i] = -(
-                Kh[0] * x[:, i] + Kh[1] * x[:, 6 + i] + Kh[2] * acc[:, i] + Kh[3] * self.zeta[name]
+                Kh[..., 0] * x[:, i] + Kh[..., 1] * x[:, 6 + i] + Kh[..., 2] * acc[:, i] + Kh[..., 3] * self.zeta[name]
             )
         u = self._fallback(x, rates)
         ok = ~bad
@@ -313,9 +313,9 @@ class FLCascade(_FLBase):
         Kr, Kq, Kp = self.K["roll-rate"], self.K["pitch-rate"], self.K["yaw"]
         var = np.column_stack(
             [
-                -(Kr[0] * rates[:, 0] + Kr[1] * self.zeta["dphi"]),
-                -(Kq[0] * rates[:, 1] + Kq[1] * self.zeta["dtheta"]),
-                -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self.zeta["psi"]),
+                -(Kr[..., 0] * rates[:, 0] + Kr[..., 1] * self.zeta["dphi"]),
+                -(Kq[..., 0] * rates[:, 1] + Kq[..., 1] * self.zeta["dtheta"]),
+                -(Kp[..., 0] * x[:, 5] + Kp[..., 1] * rates[:, 2] + Kp[..., 2] * self.zeta["psi"]),
             ]
         )
         if ok.any():

@@ -81,8 +81,8 @@ class _LinearBase:
     def _height_yaw(self, x: np.ndarray, rates: np.ndarray):
         """(5.1) and (5.3): thrust (N) and yaw moment (N·m)."""
         Kz, Kp = self.K["height"], self.K["yaw"]
-        T = -(Kz[0] * x[:, 2] + Kz[1] * x[:, 8] + Kz[2] * self.zeta["z"])
-        tau_psi = -(Kp[0] * x[:, 5] + Kp[1] * rates[:, 2] + Kp[2] * self.zeta["psi"])
+        T = -(Kz[..., 0] * x[:, 2] + Kz[..., 1] * x[:, 8] + Kz[..., 2] * self.zeta["z"])
+        tau_psi = -(Kp[..., 0] * x[:, 5] + Kp[..., 1] * rates[:, 2] + Kp[..., 2] * self.zeta["psi"])
         return T + self.params.m * self.params.g, tau_psi
 
 
@@ -120,10 +120,10 @@ class LQRSingleLoop(_LinearBase):
         px, py, zx, zy = self._heading_xy(x)
         # (5.2), each loop on its heading-frame position and integrator.
         tau_theta = -(
-            Kx[0] * px + Kx[1] * vb[:, 0] + Kx[2] * x[:, 4] + Kx[3] * rates[:, 1] + Kx[4] * zx
+            Kx[..., 0] * px + Kx[..., 1] * vb[:, 0] + Kx[..., 2] * x[:, 4] + Kx[..., 3] * rates[:, 1] + Kx[..., 4] * zx
         )
         tau_phi = -(
-            Ky[0] * py + Ky[1] * vb[:, 1] + Ky[2] * x[:, 3] + Ky[3] * rates[:, 0] + Ky[4] * zy
+            Ky[..., 0] * py + Ky[..., 1] * vb[:, 1] + Ky[..., 2] * x[:, 3] + Ky[..., 3] * rates[:, 0] + Ky[..., 4] * zy
         )
         T, tau_psi = self._height_yaw(x, rates)
         self.zeta.hold(x=ref[:, 0], y=ref[:, 1], z=ref[:, 2], psi=ref[:, 3])
@@ -146,8 +146,8 @@ class LQRCascade(_LinearBase):
         """The outer loops (5.5), (5.8) on the inertial axes (see
         :func:`~quadlab.control._common.tilt_references`): ``(θ_ref, φ_ref)`` in rad."""
         Kx, Ky = self.K["x"], self.K["y"]
-        theta_x = -(Kx[0] * x[:, 0] + Kx[1] * x[:, 6] + Kx[2] * self.zeta["x"])
-        phi_y = -(Ky[0] * x[:, 1] + Ky[1] * x[:, 7] + Ky[2] * self.zeta["y"])
+        theta_x = -(Kx[..., 0] * x[:, 0] + Kx[..., 1] * x[:, 6] + Kx[..., 2] * self.zeta["x"])
+        phi_y = -(Ky[..., 0] * x[:, 1] + Ky[..., 1] * x[:, 7] + Ky[..., 2] * self.zeta["y"])
         theta_ref, phi_ref = tilt_references(theta_x, phi_y, x[:, 5])
         theta_ref = np.full_like(theta_ref, self.inner_override.get("theta", theta_ref))
         phi_ref = np.full_like(phi_ref, self.inner_override.get("phi", phi_ref))
@@ -161,8 +161,8 @@ class LQRCascade(_LinearBase):
         rates = euler_rates(x)
         theta_ref, phi_ref = self.attitude_references(x)
         Kf, Kt = self.K["roll"], self.K["pitch"]
-        tau_phi = -(Kf[0] * x[:, 3] + Kf[1] * rates[:, 0] + Kf[2] * self.zeta["phi"])
-        tau_theta = -(Kt[0] * x[:, 4] + Kt[1] * rates[:, 1] + Kt[2] * self.zeta["theta"])
+        tau_phi = -(Kf[..., 0] * x[:, 3] + Kf[..., 1] * rates[:, 0] + Kf[..., 2] * self.zeta["phi"])
+        tau_theta = -(Kt[..., 0] * x[:, 4] + Kt[..., 1] * rates[:, 1] + Kt[..., 2] * self.zeta["theta"])
         T, tau_psi = self._height_yaw(x, rates)
         # (5.11): the inner integrators see the outer loops' outputs as their references.
         self.zeta.hold(
