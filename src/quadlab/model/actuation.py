@@ -21,6 +21,7 @@ __all__ = [
     "pwm_to_thrust",
     "thrust_to_pwm",
     "thrust_limits",
+    "compute_thrust_limits",
     "actuate",
     "hover",
     "HoverInfeasible",
@@ -59,11 +60,19 @@ def pwm_to_thrust(pwm_percent, params: Params) -> np.ndarray:
     return (a * p + b) * p + c
 
 
-def thrust_limits(params: Params) -> tuple[np.ndarray, np.ndarray]:
-    """Per-rotor thrust (N) at ``pwm_min`` and at ``pwm_max``, each ``(4,)`` or ``(N, 4)``."""
+def compute_thrust_limits(params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """Per-rotor thrust (N) at ``pwm_min`` and at ``pwm_max``, by eq. (A.1)."""
     lo = np.asarray(params.pwm_min, dtype=float)[..., None]
     hi = np.asarray(params.pwm_max, dtype=float)[..., None]
     return pwm_to_thrust(lo * np.ones(4), params), pwm_to_thrust(hi * np.ones(4), params)
+
+
+def thrust_limits(params: Params) -> tuple[np.ndarray, np.ndarray]:
+    """Per-rotor thrust (N) at ``pwm_min`` and at ``pwm_max``, each ``(4,)`` or ``(N, 4)``.
+
+    Cached on the (frozen) parameter object: the simulator actuates every control period.
+    """
+    return params.thrust_limits_N
 
 
 def thrust_to_pwm(thrust_N, params: Params) -> np.ndarray:

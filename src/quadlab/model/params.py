@@ -225,10 +225,17 @@ class VehicleParams:
         """Inverse of eq. (3.8): rotor thrusts from ``[T, τφ, τθ, τψ]``."""
         return np.linalg.inv(self.mixing_matrix)
 
-    @property
+    @cached_property
     def poly_array(self) -> np.ndarray:
         """Eq. (A.1) coefficients as a (4, 3) array of (a, b, c)."""
         return np.asarray(self.thrust_poly, dtype=float)
+
+    @cached_property
+    def thrust_limits_N(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rotor thrusts (N) at ``pwm_min`` and ``pwm_max`` (see ``actuation.thrust_limits``)."""
+        from quadlab.model.actuation import compute_thrust_limits
+
+        return compute_thrust_limits(self)
 
 
 @dataclass(frozen=True, eq=False)
@@ -291,6 +298,12 @@ class VehicleBatch:
     @cached_property
     def mixing_matrix(self) -> np.ndarray:
         return np.array([p.mixing_matrix for p in self.members])
+
+    @cached_property
+    def thrust_limits_N(self) -> tuple[np.ndarray, np.ndarray]:
+        from quadlab.model.actuation import compute_thrust_limits
+
+        return compute_thrust_limits(self)
 
     @cached_property
     def unmixing_matrix(self) -> np.ndarray:

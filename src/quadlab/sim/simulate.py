@@ -7,7 +7,10 @@ Timing (Section 7, ``dt`` = 0.01 s; the plant substep is 1 ms). At each sample `
 3. :func:`~quadlab.model.actuation.actuate` turns it into per-rotor PWM with saturation
    (eqs. 3.8, A.1, A.3) and the force and moments the rotors actually produce;
 4. the plant (eqs. 3.11–3.13) is integrated by RK4 substeps from ``t_k`` to ``t_{k+1}`` with that
-   applied input held (zero-order hold).
+   applied input held (zero-order hold). A feedback that samples sensors faster than the control
+   period (:class:`SamplesWithinPeriod`, e.g. a 200 Hz IMU) is shown the state at its instants
+   inside the period: the integration stops there, the feedback samples, and it resumes — the
+   same RK4 substeps in the same order, so the trajectory is bit-for-bit unchanged.
 
 The last sample ``t_{K-1}`` is observed, controlled and actuated too (so every signal has K
 samples) but not integrated further.
@@ -34,12 +37,13 @@ from quadlab.sim.integrate import (
     DIVERGENCE_CAUSES,
     DivergenceBounds,
     advance_rows,
+    rk4_zoh_rows,
     substeps_per_period,
 )
 from quadlab.sim.references import Reference, sample_reference
 from quadlab.sim.result import SimResult
 
-__all__ = ["simulate", "ReportsFlags", "n_samples"]
+__all__ = ["simulate", "ReportsFlags", "SamplesWithinPeriod", "n_samples"]
 
 _COMMAND_NONFINITE = DIVERGENCE_CAUSES.index("command-nonfinite")
 
@@ -57,6 +61,48 @@ class ReportsFlags(Protocol):
 
     @property
     def last_flags(self) -> Mapping[str, np.ndarray]: ...
+
+
+@runtime_checkable
+class SamplesWithinPeriod(Protocol):
+    """Optional feedback extension: sample the plant at instants inside each control period.
+
+    ``within_period_offsets`` are the offsets (s) after each sample ``t_k`` at which the feedback
+    wants the true state, each strictly between 0 and ``dt`` and an integer multiple of the RK4
+    ``substep`` (else ``ValueError`` before the run); an empty tuple means none. At every such
+    instant ``t_k + offset`` of the periods that are integrated (all but the last sample) the
+    simulator calls ``sample_within_period(t, x_true, u_applied, rng)`` with the state there and
+    the input held over the period, then continues the integration. The sample at ``t_{k+1}``
+    itself is the ordinary ``observe``. A vehicle frozen by divergence is shown its held state.
+    The call returns nothing: what it measures is the feedback's own state until ``observe``.
+    """
+
+    @property
+    def within_period_offsets(self) -> tuple[float, ...]: ...
+
+    def sample_within_period(
+        self, t: float, x_true: np.ndarray, u_applied: np.ndarray, rng: np.random.Generator
+    ) -> None: ...
+
+
+def _within_period_splits(feedback, dt: float, substep: float, n_sub: int) -> tuple[int, ...]:
+    """Substep counts at which a :class:`SamplesWithinPeriod` feedback samples, ascending."""
+    if not isinstance(feedback, SamplesWithinPeriod):
+        return ()
+    splits = []
+    for off in feedback.within_period_offsets:
+        off = float(off)
+        j = round(off / substep)
+        if not (0.0 < off < dt) or abs(j * substep - off) > 1e-9 * dt or not 0 < j < n_sub:
+            raise ValueError(
+                f"feedback {feedback.name!r} asks to sample at {off} s into the period: each "
+                f"offset must lie strictly between 0 and dt={dt} s and be a multiple of the "
+                f"substep {substep} s"
+            )
+        splits.append(j)
+    if len(set(splits)) != len(splits):
+        raise ValueError(f"feedback {feedback.name!r} repeats a within-period sample offset")
+    return tuple(sorted(splits))
 
 
 def n_samples(t_final: float, dt: float) -> int:
@@ -169,6 +215,8 @@ def simulate(
         ``N`` is the size of a VehicleBatch plant, else the rows of ``x0``, else 1.
     feedback : Feedback, optional
         What the controller sees; default :class:`~quadlab.sim.feedback.TrueStateFeedback`.
+        If it also implements :class:`SamplesWithinPeriod` it is shown the state at its
+        instants inside every period as well.
     substep : float
         RK4 step of the plant, s (default 1 ms).
     seed : int, optional
@@ -209,6 +257,7 @@ def simulate(
     n_sub = substeps_per_period(dt, substep)
     dt, substep = float(dt), float(substep)
     K = n_samples(t_final, dt)
+    splits = _within_period_splits(feedback, dt, substep, n_sub)
 
     x = _initial_state(x0, plant)
     N = x.shape[0]
@@ -295,7 +344,15 @@ def simulate(
 
         x_next = np.empty_like(x)
         u_prev = np.ascontiguousarray(act.u_applied)
-        if advance_rows(x, u_prev, *rows, substep, n_sub, *limits, x_next, code):
+        x_start, done = x, 0
+        for j in splits:  # stop where the feedback samples inside the period, then resume
+            x_mid = np.empty_like(x)
+            rk4_zoh_rows(x_start, u_prev, *rows, substep, j - done, x_mid)
+            if any_frozen:
+                x_mid[frozen] = x[frozen]
+            feedback.sample_within_period(t + j * substep, x_mid, u_prev, rng)
+            x_start, done = x_mid, j
+        if advance_rows(x_start, u_prev, *rows, substep, n_sub - done, *limits, x_next, code):
             newly = (code != 0) & ~frozen
             t_div[newly] = time[k + 1]
             cause[newly] = code[newly]
