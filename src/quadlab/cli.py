@@ -167,6 +167,13 @@ def _one_architecture(name: str) -> str:
     return name
 
 
+def _arch_inputs(architecture: str, config: Path | None):
+    """``(architecture, nominal vehicle, Q/R overrides for it)`` from the command's options."""
+    arch = _one_architecture(architecture)
+    params, doc = io.load_config(config)
+    return arch, params, weights_from_config(doc).get(arch)
+
+
 @app.command()
 def step(
     architecture: Annotated[str, typer.Option("--architecture", "-a", help="Architecture.")],
@@ -180,9 +187,7 @@ def step(
     from quadlab.studies.step import run_step_study
 
     try:
-        arch = _one_architecture(architecture)
-        params, doc = io.load_config(config)
-        weights = weights_from_config(doc).get(arch)
+        arch, params, weights = _arch_inputs(architecture, config)
         io.stderr.print(f"[dim]simulating the step responses of {arch} …[/]")
         study = run_step_study(arch, params, weights=weights, integrator=integrator)
     except (ParameterError, DesignError, ValueError) as exc:
@@ -252,11 +257,9 @@ def robustness(
     from quadlab.studies.robustness import run_robustness
 
     try:
-        arch = _one_architecture(architecture)
+        arch, params, weights = _arch_inputs(architecture, config)
         ms = _scales(mass_scale, "--mass-scale")
         js = _scales(inertia_scale, "--inertia-scale")
-        params, doc = io.load_config(config)
-        weights = weights_from_config(doc).get(arch)
         io.stderr.print(f"[dim]simulating {len(ms) * len(js)} plants of {arch} in one batch …[/]")
         study = run_robustness(arch, params, ms, js, weights=weights, integrator=integrator)
     except (ParameterError, DesignError, ValueError) as exc:

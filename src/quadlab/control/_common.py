@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadlab.constants import DEFAULT_DT
 from quadlab.control.base import StateEstimate
-from quadlab.control.designs import SubsystemDesign
+from quadlab.control.designs import ArchitectureDesign, SubsystemDesign, design_architecture
+from quadlab.model.params import VehicleParams
 
 __all__ = [
     "euler_rates",
@@ -169,3 +171,32 @@ class IntegratorBank:
         n = self.zeta.shape[0]
         self._held = np.column_stack([np.broadcast_to(references[k], (n,)) for k in self.names])
         self._started = True
+
+
+class ControllerBase:
+    """What every architecture holds: the nominal vehicle, its period, its designed gains
+    ``K[subsystem]``, the integrators, the flags it reports, and the inner-loop step mode.
+
+    ``inner_override`` — a constant reference replacing an outer-loop output, for the
+    inner-loop step responses (Tables 7.6, 7.12, 7.21): ``"phi"``/``"theta"`` (rad) for the
+    attitude loops, ``"dphi"``/``"dtheta"`` (rad/s) for fl-cascade's rate loops.
+    """
+
+    name = ""
+    integrators: tuple[str, ...] = ()
+
+    def __init__(
+        self,
+        params: VehicleParams,
+        dt: float = DEFAULT_DT,
+        weights=None,
+        design: ArchitectureDesign | None = None,
+        integrator: str = "backward",
+    ):
+        self.params = params
+        self.dt = float(dt)
+        self.design = design or design_architecture(self.name, params, dt, weights)
+        self.K = {s: gain_row(d) for s, d in self.design.subsystems.items()}
+        self.zeta = IntegratorBank(self.integrators, self.dt, integrator)
+        self.last_flags: dict[str, np.ndarray] = {}
+        self.inner_override: dict[str, float] = {}

@@ -28,7 +28,7 @@ import numpy as np
 from quadlab.constants import DEFAULT_DT
 from quadlab.control import fl
 from quadlab.control._common import (
-    IntegratorBank,
+    ControllerBase,
     bumpless,
     check_inputs,
     euler_rates,
@@ -47,30 +47,19 @@ ANGLE_LIMIT_RAD = float(np.deg2rad(80.0))
 THRUST_MIN_N = 1e-3
 
 
-class _FLBase:
-    name = ""
-    integrators: tuple[str, ...] = ()
-
+class _FLBase(ControllerBase):
     def __init__(
         self,
         params: VehicleParams,
         dt: float = DEFAULT_DT,
         weights=None,
+        *,
         integrator: str = "backward",
     ):
-        self.params = params
-        self.dt = float(dt)
-        self.design = design_architecture(self.name, params, dt, weights)
-        self.K = {s: gain_row(d) for s, d in self.design.subsystems.items()}
+        super().__init__(params, dt, weights, integrator=integrator)
         # Fallback attitude PD: Table 7.26's chains (no integrator), v = −k_p e − k_d ė.
         noint = design_architecture("fl-static-noint", params, dt)
         self._fallback_K = {s: gain_row(noint[s]) for s in ("roll", "pitch", "yaw")}
-        self.zeta = IntegratorBank(self.integrators, self.dt, integrator)
-        self.last_flags: dict[str, np.ndarray] = {}
-        #: Inner-loop step mode: a constant reference replaces an outer-loop output —
-        #: ``"phi"``/``"theta"`` (rad) for fl-static, ``"dphi"``/``"dtheta"`` (rad/s) for
-        #: fl-cascade (the inner-loop step responses of Tables 7.12 and 7.21).
-        self.inner_override: dict[str, float] = {}
 
     # -- state -------------------------------------------------------------------------
     def reset(self, estimate: StateEstimate, reference: np.ndarray) -> None:
@@ -297,7 +286,10 @@ class FLCascade(_FLBase):
         vp = np.empty((x.shape[0], 3))
         for i, name in enumerate(("x", "y", "z")):
             vp[:, i] = -(
-                Kh[..., 0] * x[:, i] + Kh[..., 1] * x[:, 6 + i] + Kh[..., 2] * acc[:, i] + Kh[..., 3] * self.zeta[name]
+                Kh[..., 0] * x[:, i]
+                + Kh[..., 1] * x[:, 6 + i]
+                + Kh[..., 2] * acc[:, i]
+                + Kh[..., 3] * self.zeta[name]
             )
         u = self._fallback(x, rates)
         ok = ~bad

@@ -15,20 +15,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadlab.constants import DEFAULT_DT
 from quadlab.control._common import (
-    IntegratorBank,
+    ControllerBase,
     bumpless,
     check_inputs,
     euler_rates,
-    gain_row,
     heading_rotate,
     heading_unrotate,
     tilt_references,
 )
 from quadlab.control.base import StateEstimate
-from quadlab.control.designs import ArchitectureDesign, design_architecture
-from quadlab.model.params import VehicleParams
 from quadlab.model.rotations import R_BI
 
 __all__ = ["LQRSingleLoop", "LQRCascade", "body_velocity"]
@@ -39,28 +35,7 @@ def body_velocity(x: np.ndarray) -> np.ndarray:
     return np.einsum("nij,nj->ni", R_BI(x[:, 3:6]), x[:, 6:9])
 
 
-class _LinearBase:
-    name = ""
-    integrators: tuple[str, ...] = ()
-
-    def __init__(
-        self,
-        params: VehicleParams,
-        dt: float = DEFAULT_DT,
-        weights=None,
-        design: ArchitectureDesign | None = None,
-        integrator: str = "backward",
-    ):
-        self.params = params
-        self.dt = float(dt)
-        self.design = design or design_architecture(self.name, params, dt, weights)
-        self.K = {s: gain_row(d) for s, d in self.design.subsystems.items()}
-        self.zeta = IntegratorBank(self.integrators, self.dt, integrator)
-        self.last_flags: dict[str, np.ndarray] = {}
-        #: Inner-loop step mode: ``{"phi": rad}`` or ``{"theta": rad}`` replaces that outer-loop
-        #: output by a constant reference (the inner-loop step responses of Table 7.6).
-        self.inner_override: dict[str, float] = {}
-
+class _LinearBase(ControllerBase):
     def reset(self, estimate: StateEstimate, reference: np.ndarray) -> None:
         """Set the integrators for ``N = len(estimate.x)`` vehicles, bumplessly.
 
@@ -120,10 +95,18 @@ class LQRSingleLoop(_LinearBase):
         px, py, zx, zy = self._heading_xy(x)
         # (5.2), each loop on its heading-frame position and integrator.
         tau_theta = -(
-            Kx[..., 0] * px + Kx[..., 1] * vb[:, 0] + Kx[..., 2] * x[:, 4] + Kx[..., 3] * rates[:, 1] + Kx[..., 4] * zx
+            Kx[..., 0] * px
+            + Kx[..., 1] * vb[:, 0]
+            + Kx[..., 2] * x[:, 4]
+            + Kx[..., 3] * rates[:, 1]
+            + Kx[..., 4] * zx
         )
         tau_phi = -(
-            Ky[..., 0] * py + Ky[..., 1] * vb[:, 1] + Ky[..., 2] * x[:, 3] + Ky[..., 3] * rates[:, 0] + Ky[..., 4] * zy
+            Ky[..., 0] * py
+            + Ky[..., 1] * vb[:, 1]
+            + Ky[..., 2] * x[:, 3]
+            + Ky[..., 3] * rates[:, 0]
+            + Ky[..., 4] * zy
         )
         T, tau_psi = self._height_yaw(x, rates)
         self.zeta.hold(x=ref[:, 0], y=ref[:, 1], z=ref[:, 2], psi=ref[:, 3])
@@ -162,7 +145,9 @@ class LQRCascade(_LinearBase):
         theta_ref, phi_ref = self.attitude_references(x)
         Kf, Kt = self.K["roll"], self.K["pitch"]
         tau_phi = -(Kf[..., 0] * x[:, 3] + Kf[..., 1] * rates[:, 0] + Kf[..., 2] * self.zeta["phi"])
-        tau_theta = -(Kt[..., 0] * x[:, 4] + Kt[..., 1] * rates[:, 1] + Kt[..., 2] * self.zeta["theta"])
+        tau_theta = -(
+            Kt[..., 0] * x[:, 4] + Kt[..., 1] * rates[:, 1] + Kt[..., 2] * self.zeta["theta"]
+        )
         T, tau_psi = self._height_yaw(x, rates)
         # (5.11): the inner integrators see the outer loops' outputs as their references.
         self.zeta.hold(

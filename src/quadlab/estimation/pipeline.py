@@ -80,6 +80,12 @@ class SensorSamples:
     yaw : ndarray, shape (N,), optional
         Heading from another source (motion capture), rad; replaces the magnetometer heading in
         the nonlinear filter's measurement.
+    attitude : ndarray, shape (N, 3), optional
+        Euler angles ``[φ, θ, ψ]`` measured at the control instant by another source (the
+        motion-capture rigid body), rad. When given, it is the nonlinear filter's angle
+        measurement instead of ``acc``/``mag``/``yaw``: at the last IMU sub-sample (the one at
+        the control instant), the earlier sub-samples of the period being prediction only
+        (gyro integration). Not used by Madgwick, whose measurements are ``acc`` and ``mag``.
     """
 
     position: np.ndarray | None = None
@@ -87,6 +93,7 @@ class SensorSamples:
     acc: np.ndarray | None = None
     mag: np.ndarray | None = None
     yaw: np.ndarray | None = None
+    attitude: np.ndarray | None = None
 
 
 #: ``source(t, x_true, u_applied, rng) -> SensorSamples``: the sensors of one control period.
@@ -230,7 +237,10 @@ class EstimationPipeline:
                 rate = att.gyr_last
             else:
                 meas = None
-                if a_i is not None:
+                if samples.attitude is not None:
+                    if i == n_imu - 1:
+                        meas = np.asarray(samples.attitude, dtype=float)
+                elif a_i is not None:
                     meas = euler_from_accel_mag(a_i, m_i)
                     if samples.yaw is not None:
                         meas[:, 2] = np.asarray(samples.yaw, dtype=float)

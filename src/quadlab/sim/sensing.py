@@ -1,0 +1,333 @@
+"""Estimation in the loop: sensors → filters → :class:`~quadlab.control.base.StateEstimate`.
+
+:class:`EstimatedFeedback` is the feedback path of Fig. 7.1 for the closed-loop simulator. At every
+control instant ``t_k`` (0.01 s) and, through the simulator's
+:class:`~quadlab.sim.simulate.SamplesWithinPeriod` hook, at ``t_k + 5 ms``, it evaluates the
+sensors of :mod:`quadlab.sensors` on the true state and runs the filters of Chapter 6 through
+:class:`~quadlab.estimation.pipeline.EstimationPipeline`:
+
+==============  ============  ===============================  ====================================
+sensor          rate          sampled at                       filter
+==============  ============  ===============================  ====================================
+mocap position  100 Hz        ``t_k``                          velocity filter (6.15)–(6.19):
+                                                               x, y, z and ẋ, ẏ, ż
+IMU gyro + acc  200 Hz        ``t_k − 5 ms`` and ``t_k``       attitude filter, one step per sample:
+                                                               φ, θ, ψ; p, q, r from the gyro
+                                                               (bias-corrected by (6.35))
+magnetometer    100 Hz        ``t_k``                          Madgwick MARG heading (6.31)–(6.34)
+mocap attitude  100 Hz        ``t_k``                          (6.35)'s angle measurement (below)
+accelerometer   (the IMU's)   latest valid sample              jerk filter (6.21)–(6.23): ẍ and
+                                                               x⁽³⁾ for fl-dynamic, fl-cascade
+==============  ============  ===============================  ====================================
+
+The sensors are physics: the accelerometer needs the true state derivative, so this feedback
+holds the *plant* parameters (``dynamics(x, u_applied, plant)``); they never reach the controller.
+The input seen with a sample is the one applied over the period that ends there (the sample at
+``t_k`` is the left limit, taken before the new command acts).
+
+**Angle measurement of the nonlinear filter.** With the drag-free model of eq. (3.1) a flying
+vehicle's accelerometer reads ``[0, 0, T/m]`` at any attitude, so an accelerometer tilt reads
+"level" (``docs/estimation.md``). The default measurement of (6.35) is therefore the
+motion-capture rigid-body attitude (Qualisys gives it; ``MocapConfig(attitude=True)``, switched on
+automatically); ``angle_measurement="accel-mag"`` selects the on-board measurement (roll and pitch
+from the accelerometer, yaw from the magnetometer) for comparison. Madgwick (β = 0.05) always
+uses the accelerometer and magnetometer, as in Section 8.2.
+
+**Faults.** A NaN, invalid or missing sample is no measurement for that vehicle: its filter
+predicts (the estimate holds the model) and counts the miss (:mod:`quadlab.estimation.faults`).
+More than ``max_missed`` consecutive misses raise :class:`~quadlab.estimation.faults.SensorTimeout`
+from :meth:`EstimatedFeedback.observe`, with the time of the failure in the message; the simulator
+does not catch it, so the run stops there with that error. A non-finite estimate (it cannot arise
+from the filters) would raise ``FloatingPointError`` rather than reach the controller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from quadlab.constants import ARCHITECTURES, DEFAULT_DT, STATE_NAMES
+from quadlab.control.base import StateEstimate
+from quadlab.estimation.defaults import MADGWICK_BETA, MAX_MISSED_UPDATES
+from quadlab.estimation.faults import SensorTimeout
+from quadlab.estimation.pipeline import EstimationPipeline, SensorSamples
+from quadlab.model.dynamics import dynamics_rows, param_rows
+from quadlab.model.params import VehicleBatch, VehicleParams
+from quadlab.sensors import Imu, Magnetometer, Mocap, SensorSuiteConfig
+
+__all__ = [
+    "EstimatedFeedback",
+    "ATTITUDE_FILTERS",
+    "ANGLE_MEASUREMENTS",
+    "NEEDS_ACC_JERK",
+    "needs_acc_jerk",
+]
+
+#: The attitude filters of Section 6.2.
+ATTITUDE_FILTERS = ("madgwick", "nonlinear")
+#: Sources of the nonlinear filter's Euler-angle measurement.
+ANGLE_MEASUREMENTS = ("mocap", "accel-mag")
+#: Architectures whose laws use the jerk filter's ``acc`` (fl-cascade) or ``acc`` and ``jerk``
+#: (fl-dynamic), as the thesis feeds them (Section 6.1.1); the others use the 12 states only.
+NEEDS_ACC_JERK = frozenset({"fl-dynamic", "fl-cascade"})
+
+#: Offset of the mid-period IMU sample, as a fraction of the control period (200 Hz IMU, 100 Hz
+#: loop: one sample halfway through each period, one at its end).
+_IMU_PER_PERIOD = 2
+
+
+def needs_acc_jerk(architecture: str) -> bool:
+    """Whether ``architecture`` takes ``acc``/``jerk`` from the jerk filter."""
+    if architecture not in ARCHITECTURES:
+        raise ValueError(f"unknown architecture {architecture!r}; allowed: {list(ARCHITECTURES)}")
+    return architecture in NEEDS_ACC_JERK
+
+
+class EstimatedFeedback:
+    """The sensors and estimators of Fig. 7.1 as a :class:`~quadlab.control.base.Feedback`.
+
+    Parameters
+    ----------
+    plant : VehicleParams or VehicleBatch
+        The *simulated* vehicle(s), for the accelerometer's physics (never shown to the
+        controller). Its ``g`` must equal the IMU's ``gravity``.
+    architecture : str
+        One of :data:`~quadlab.constants.ARCHITECTURES`; decides whether the jerk filter runs
+        and ``acc``/``jerk`` are filled (:data:`NEEDS_ACC_JERK`).
+    attitude_filter : {"madgwick", "nonlinear"}
+        Madgwick (6.24)–(6.34), MARG form, β = 0.05; or the nonlinear filter (6.35) with
+        gyro-bias estimation.
+    noise : bool
+        False: every sensor noise-free (``SensorSuiteConfig.without_noise()``); faults stay.
+    sensors : SensorSuiteConfig, optional
+        Sensor settings and injected faults; default the thesis values. The mocap attitude output
+        is switched on when the nonlinear filter measures its angles with it. The altimeter of the
+        suite is not used (the simulation of Section 7.4 takes z from the mocap).
+    angle_measurement : {"mocap", "accel-mag"}, optional
+        The nonlinear filter's Euler-angle measurement (module docstring); default ``"mocap"``.
+        Not allowed with Madgwick.
+    dt : float
+        Control period, s (the IMU runs at twice this rate).
+    max_missed : int or None
+        Consecutive missed updates each filter tolerates before :class:`SensorTimeout`.
+    beta : float
+        Madgwick gain (Section 8.2: 0.05).
+
+    Attributes
+    ----------
+    name : str
+        ``"estimated-<filter>"``, with ``"-jerk"`` when the jerk filter runs.
+    within_period_offsets : tuple of float
+        ``(dt/2,)``: the simulator shows the state at the mid-period IMU instant.
+    """
+
+    def __init__(
+        self,
+        plant: VehicleParams | VehicleBatch,
+        architecture: str = "lqr-cascade",
+        attitude_filter: str = "madgwick",
+        noise: bool = True,
+        sensors: SensorSuiteConfig | None = None,
+        *,
+        angle_measurement: str | None = None,
+        dt: float = DEFAULT_DT,
+        max_missed: int | None = MAX_MISSED_UPDATES,
+        beta: float = MADGWICK_BETA,
+    ) -> None:
+        if not isinstance(plant, VehicleParams | VehicleBatch):
+            raise TypeError(f"plant must be VehicleParams or VehicleBatch, got {type(plant)}")
+        if attitude_filter not in ATTITUDE_FILTERS:
+            raise ValueError(
+                f"attitude_filter must be one of {ATTITUDE_FILTERS}, got {attitude_filter!r}"
+            )
+        if angle_measurement is None:
+            angle_measurement = "mocap" if attitude_filter == "nonlinear" else None
+        elif attitude_filter == "madgwick":
+            raise ValueError(
+                "angle_measurement applies to the nonlinear filter only; Madgwick measures with "
+                "the accelerometer and magnetometer"
+            )
+        elif angle_measurement not in ANGLE_MEASUREMENTS:
+            raise ValueError(
+                f"angle_measurement must be one of {ANGLE_MEASUREMENTS}, got {angle_measurement!r}"
+            )
+        if not isinstance(noise, bool):
+            raise TypeError(f"noise must be True or False, got {noise!r}")
+        sensors = SensorSuiteConfig() if sensors is None else sensors
+        if not isinstance(sensors, SensorSuiteConfig):
+            raise TypeError(f"sensors must be a SensorSuiteConfig, got {type(sensors).__name__}")
+        if angle_measurement == "mocap" and not sensors.mocap.attitude:
+            sensors = replace(sensors, mocap=replace(sensors.mocap, attitude=True))
+        if not noise:
+            sensors = sensors.without_noise()
+        g_plant = np.unique(np.atleast_1d(np.asarray(plant.g, dtype=float)))
+        if g_plant.size != 1 or abs(g_plant[0] - sensors.imu.gravity) > 1e-12:
+            raise ValueError(
+                f"the IMU's gravity ({sensors.imu.gravity} m/s²) must equal the plant's g "
+                f"({g_plant.tolist()} m/s²)"
+            )
+        self.plant = plant
+        self.architecture = architecture
+        self.jerk = needs_acc_jerk(architecture)
+        self.attitude_filter = attitude_filter
+        self.angle_measurement = angle_measurement
+        self.noise = noise
+        self.sensors = sensors
+        self.dt = float(dt)
+        self._mocap = Mocap(sensors.mocap)
+        self._imu = Imu(sensors.imu)
+        self._mag = Magnetometer(sensors.magnetometer)
+        self.pipeline = EstimationPipeline(
+            self._period_samples,
+            attitude=attitude_filter,
+            jerk=self.jerk,
+            dt=self.dt,
+            imu_per_period=_IMU_PER_PERIOD,
+            use_mag=True,
+            beta=beta,
+            max_missed=max_missed,
+            g=sensors.imu.gravity,
+        )
+        self.name = self.pipeline.name
+        self.within_period_offsets = (self.dt / _IMU_PER_PERIOD,)
+        self._rows = None
+        self._states = None
+        self._imu_buffer: list[np.ndarray] = []
+        self._log: dict[str, list] = {}
+
+    def __repr__(self) -> str:
+        return (
+            f"EstimatedFeedback(architecture={self.architecture!r}, "
+            f"attitude_filter={self.attitude_filter!r}, noise={self.noise}, "
+            f"angle_measurement={self.angle_measurement!r})"
+        )
+
+    # -- the Feedback protocol ---------------------------------------------------------------
+    def reset(self, x0: np.ndarray, rng: np.random.Generator) -> None:
+        """Reset the sensor clocks at t = 0 (draws the initial gyro bias) and start every filter
+        at ``x0 (N, 12)`` (the thesis lets its estimators converge before flight, Section 8.1)."""
+        x0 = np.asarray(x0, dtype=float)
+        if x0.ndim != 2 or x0.shape[1] != 12:
+            raise ValueError(f"x0 must have shape (N, 12), got {x0.shape}")
+        n = x0.shape[0]
+        self._rows = param_rows(self.plant, n)
+        self._states = {
+            "mocap": self._mocap.reset(n, rng, 0.0),
+            "imu": self._imu.reset(n, rng, 0.0),
+            "magnetometer": self._mag.reset(n, rng, 0.0),
+        }
+        self._imu_buffer = []
+        self._log = {"time": [], "x_hat": [], "acc_hat": [], "jerk_hat": [], "acc_true": []}
+        self.pipeline.reset(x0, rng)
+
+    def sample_within_period(
+        self, t: float, x_true: np.ndarray, u_applied: np.ndarray, rng: np.random.Generator
+    ) -> None:
+        """The mid-period IMU sample (200 Hz), kept until the next :meth:`observe`."""
+        if self._states is None:
+            raise RuntimeError("call reset(x0, rng) before sample_within_period()")
+        xdot = self._xdot(x_true, u_applied)
+        reading, self._states["imu"] = self._imu.sample(
+            t, x_true, xdot, rng, self._states["imu"]
+        )
+        self._imu_buffer.append(reading.as_update())
+
+    def observe(
+        self, t: float, x_true: np.ndarray, u_applied: np.ndarray, rng: np.random.Generator
+    ) -> StateEstimate:
+        """Sample the sensors at ``t`` and advance the filters one control period.
+
+        Raises
+        ------
+        SensorTimeout
+            A sensor has missed more than ``max_missed`` consecutive updates (the message gives
+            ``t``).
+        FloatingPointError
+            The estimate is not finite (a bug guard: it must never reach the controller).
+        """
+        if self._states is None:
+            raise RuntimeError("call reset(x0, rng) before observe()")
+        try:
+            est = self.pipeline.observe(t, x_true, u_applied, rng)
+        except SensorTimeout as exc:
+            exc.args = (
+                f"t = {t:.3f} s, feedback {self.name!r}: {exc.args[0]}. The sensor stopped "
+                f"delivering valid samples; the run cannot continue on prediction alone.",
+            )
+            exc.t = t
+            raise
+        bad = ~np.isfinite(est.x)
+        for name, v in (("acc", est.acc), ("jerk", est.jerk)):
+            if v is not None and not np.all(np.isfinite(v)):
+                raise FloatingPointError(f"t = {t:.3f} s: the {name} estimate is not finite")
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            raise FloatingPointError(
+                f"t = {t:.3f} s: estimate of {STATE_NAMES[j]!r} for vehicle {i} is not finite"
+            )
+        log = self._log
+        log["time"].append(float(t))
+        log["x_hat"].append(est.x.copy())
+        if est.acc is not None:
+            log["acc_hat"].append(est.acc.copy())
+            log["jerk_hat"].append(est.jerk.copy())
+        return est
+
+    # -- recorded estimates ------------------------------------------------------------------
+    def history(self) -> dict:
+        """What was estimated at each :meth:`observe` since :meth:`reset`, batch first.
+
+        Returns
+        -------
+        dict
+            ``time (K,)`` s; ``x_hat (N, K, 12)``; ``acc_hat``, ``jerk_hat (N, K, 3)`` (m/s²,
+            m/s³; ``None`` without the jerk filter); ``acc_true (N, K, 3)``: the true inertial
+            acceleration at each sample (left limit, the input of the period ending there), m/s².
+        """
+        log = self._log
+        if not log or not log["time"]:
+            raise RuntimeError("nothing recorded: run the feedback first")
+
+        def stack(key):
+            return np.swapaxes(np.array(log[key]), 0, 1) if log[key] else None
+
+        return {
+            "time": np.array(log["time"]),
+            "x_hat": stack("x_hat"),
+            "acc_hat": stack("acc_hat"),
+            "jerk_hat": stack("jerk_hat"),
+            "acc_true": stack("acc_true"),
+        }
+
+    # -- internals ---------------------------------------------------------------------------
+    def _xdot(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        x = np.ascontiguousarray(x, dtype=float)
+        out = np.empty_like(x)
+        dynamics_rows(x, np.ascontiguousarray(u, dtype=float), *self._rows, out)
+        return out
+
+    def _period_samples(
+        self, t: float, x_true: np.ndarray, u_applied: np.ndarray, rng: np.random.Generator
+    ) -> SensorSamples:
+        """The pipeline's source: the samples of the period ending at ``t``."""
+        st = self._states
+        xdot = self._xdot(x_true, u_applied)
+        self._log["acc_true"].append(xdot[:, 6:9].copy())
+        mocap, st["mocap"] = self._mocap.sample(t, x_true, None, rng, st["mocap"])
+        imu, st["imu"] = self._imu.sample(t, x_true, xdot, rng, st["imu"])
+        mag, st["magnetometer"] = self._mag.sample(t, x_true, None, rng, st["magnetometer"])
+        imu_stack = np.array(self._imu_buffer + [imu.as_update()])  # (M, N, 6), time order
+        self._imu_buffer = []
+        m_last = mag.as_update()
+        mags = np.full(imu_stack.shape[:2] + (3,), np.nan)  # 100 Hz: only at the control instant
+        mags[-1] = m_last
+        pm = mocap.as_update()
+        attitude = pm[:, 3:6] if self.angle_measurement == "mocap" else None
+        return SensorSamples(
+            position=pm[:, 0:3],
+            gyr=imu_stack[..., Imu.GYRO],
+            acc=imu_stack[..., Imu.ACCEL],
+            mag=mags,
+            attitude=attitude,
+        )
