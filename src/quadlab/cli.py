@@ -289,6 +289,173 @@ def robustness(
 
 
 @app.command()
+def track(
+    architecture: Annotated[str, typer.Option("--architecture", "-a", help="Architecture.")],
+    attitude_filter: Annotated[
+        str, typer.Option("--attitude-filter", help="madgwick or nonlinear (eq. 6.35).")
+    ] = "madgwick",
+    seed: Annotated[int, typer.Option(help="Seed of the sensor noise.")] = 0,
+    no_noise: Annotated[bool, typer.Option("--no-noise", help="Noise-free sensors.")] = False,
+    duration: Annotated[
+        float | None, typer.Option(help="Simulated time, s (default: the whole trajectory).")
+    ] = None,
+    config: ConfigOpt = None,
+    integrator: IntegratorOpt = "backward",
+    out: OutOpt = None,
+    json: JsonOpt = False,
+) -> None:
+    """Section 7.4: the thesis trajectory with sensor noise and the estimators in the loop."""
+    from quadlab.studies import figures
+    from quadlab.studies.track import run_track
+
+    try:
+        arch, params, _weights = _arch_inputs(architecture, config)
+        if attitude_filter not in ("madgwick", "nonlinear"):
+            raise ParameterError(
+                f"--attitude-filter must be madgwick or nonlinear, got {attitude_filter!r}"
+            )
+        if duration is not None and not (np.isfinite(duration) and duration > 0):
+            raise ParameterError(
+                f"--duration must be a finite number of seconds > 0, got {duration}"
+            )
+        io.stderr.print(f"[dim]flying the thesis trajectory with {arch} ({attitude_filter}) …[/]")
+        study = run_track(
+            arch,
+            params,
+            attitude_filter=attitude_filter,
+            seed=seed,
+            noise=not no_noise,
+            duration_s=duration,
+            integrator=integrator,
+        )
+    except (ParameterError, DesignError, ValueError) as exc:
+        _fail(exc)
+    if out is not None:
+        from quadlab.studies import figures_track
+
+        out.mkdir(parents=True, exist_ok=True)
+        for name, fig in figures_track.all_figures(study).items():
+            figures.save(fig, out / f"track-{arch}-{name}.png")
+        study.result.save(out / f"track-{arch}.parquet")
+        io.stderr.print(f"[dim]wrote figures and data to {out}[/]")
+    if json:
+        io.print_json(study.to_dict())
+        return
+    t = Table(
+        title=f"{arch}: trajectory tracking RMSE (seed {seed}, "
+        f"{'noise' if not no_noise else 'no noise'})",
+        header_style="bold",
+    )
+    for col in ("", "x (m)", "y (m)", "z (m)", "ψ (deg)"):
+        t.add_column(col, justify="right" if col else "left")
+    keys = ("x_m", "y_m", "z_m", "yaw_deg")
+    t.add_row("quadlab", *(f"{study.rmse[k]:.4f}" for k in keys))
+    if study.thesis_rmse:
+        t.add_row("thesis (Table 7.32)", *(f"{study.thesis_rmse[k]:.4f}" for k in keys))
+    io.stdout.print(t)
+    att = study.estimation["attitude"]
+    io.stdout.print(
+        f"attitude filter RMS error: roll {att['roll_rms_deg']:.3f}°, pitch "
+        f"{att['pitch_rms_deg']:.3f}°, yaw {att['yaw_rms_deg']:.3f}°"
+    )
+
+
+def _execution(workers: int | None, scheduler: str | None):
+    from quadlab.studies.executor import ExecutionConfig
+
+    if workers is not None and workers < 1:
+        raise ParameterError(f"--workers must be >= 1, got {workers}")
+    return ExecutionConfig(workers=workers, scheduler=scheduler)
+
+
+WorkersOpt = Annotated[
+    int | None, typer.Option(help="Local worker processes (default: the machine's cores).")
+]
+SchedulerOpt = Annotated[
+    str | None, typer.Option(help="Dask scheduler, tcp://HOST:PORT (instead of local workers).")
+]
+
+
+@app.command()
+def tune(
+    architecture: Annotated[str, typer.Option("--architecture", "-a", help="Architecture.")],
+    subsystem: Annotated[str, typer.Option("--subsystem", "-s", help="Subsystem to tune.")],
+    seed: Annotated[int, typer.Option(help="Seed of the search.")] = 0,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
+    config: ConfigOpt = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Write the weights found as TOML here.")
+    ] = None,
+    json: JsonOpt = False,
+) -> None:
+    """Search Q and R (from Bryson's rule) for the cheapest design meeting Chapter 7."""
+    from quadlab.studies.progress import make_progress
+    from quadlab.studies.tune import run_tune
+
+    try:
+        arch, params, _weights = _arch_inputs(architecture, config)
+        result = run_tune(
+            arch,
+            subsystem,
+            params,
+            seed=seed,
+            config=_execution(workers, scheduler),
+            progress=make_progress(True, f"tune {arch}/{subsystem}"),
+        )
+    except (ParameterError, DesignError, ValueError, ConnectionError) as exc:
+        _fail(exc)
+    if out is not None:
+        from quadlab.studies.executor import write_atomic
+
+        write_atomic(out, result.to_toml())
+        io.stderr.print(f"[dim]wrote {out} (use it with quadlab design --config)[/]")
+    if json:
+        io.print_json(result.to_dict())
+        return
+    d = result.to_dict()
+    io.stdout.print_json(data=io.to_jsonable(d))
+
+
+@app.command()
+def study(
+    out: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("study-out"),
+    quick: Annotated[bool, typer.Option("--quick", help="A reduced run for smoke tests.")] = False,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
+    seed: Annotated[int, typer.Option(help="Study seed (sensor noise, per work unit).")] = 0,
+    config: ConfigOpt = None,
+    json: JsonOpt = False,
+) -> None:
+    """The whole thesis study: designs, steps, robustness, estimation, tracking → a report."""
+    from quadlab.studies.executor import SweepIncomplete
+    from quadlab.studies.study import run_study
+
+    try:
+        params, doc = io.load_config(config)
+        weights = weights_from_config(doc)
+        result = run_study(
+            out,
+            quick=quick,
+            config=_execution(workers, scheduler),
+            params=params,
+            weights=weights,
+            seed=seed,
+            progress=True,
+        )
+    except SweepIncomplete as exc:
+        io.stderr.print(f"[bold red]error:[/] the study is incomplete: {exc}")
+        raise typer.Exit(code=1) from None
+    except (ParameterError, DesignError, ValueError, ConnectionError) as exc:
+        _fail(exc)
+    if json:
+        io.print_json(result.to_dict())
+        return
+    io.stdout.print(f"report: {result.report_path}")
+    io.stdout.print(f"results: {result.results_path}  ({result.elapsed_s:.0f} s)")
+
+
+@app.command()
 def bench(
     architecture: Annotated[
         str | None, typer.Option("--architecture", "-a", help="One architecture (default all).")
