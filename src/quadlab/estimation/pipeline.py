@@ -58,6 +58,7 @@ from quadlab.estimation.defaults import IMU_DT, MADGWICK_BETA, MAX_MISSED_UPDATE
 from quadlab.estimation.kalman import KalmanState
 from quadlab.estimation.madgwick import MadgwickFilter, MadgwickState
 from quadlab.model.quaternion import quat_from_euler, quat_to_euler
+from quadlab.model.rotations import R_BI
 
 __all__ = ["SensorSamples", "SensorSource", "EstimationPipeline", "PipelineState"]
 
@@ -109,6 +110,10 @@ class PipelineState:
     jerk: KalmanState | None
     eta: np.ndarray
     rate: np.ndarray
+    #: Previous velocity estimate (N, 3), m/s, and the linear acceleration estimated from it
+    #: (N, 3), m/s² (used only with ``acc_compensation``).
+    v_prev: np.ndarray | None = None
+    lin_acc: np.ndarray | None = None
 
 
 def _imu_stack(v, m: int, n: int, name: str) -> np.ndarray | None:
@@ -162,6 +167,16 @@ class EstimationPipeline:
         Passed to every filter.
     g : float
         Gravity removed from the accelerometer before the jerk filter, m/s².
+    acc_compensation : bool
+        Before the attitude filter takes the accelerometer as the gravity direction, subtract
+        the vehicle's linear acceleration estimated from the position data: the change of the
+        velocity estimate over the previous period, rotated into the body frame with the
+        attitude estimate (``f_B − R_BI(η̂) â_I``). A flying vehicle's accelerometer measures
+        ``R_BI (a_I + g e₃)``, which is "level" in the drag-free model of eq. (3.1); PX4's
+        ``attitude_estimator_q`` compensates it the same way from GPS velocity
+        (``ATT_ACC_COMP``). Used by Madgwick and by the nonlinear filter's accelerometer tilt;
+        the jerk filter always gets the raw accelerometer. Default False (raw, as in
+        Section 8).
     """
 
     source: SensorSource
@@ -173,6 +188,7 @@ class EstimationPipeline:
     beta: float = MADGWICK_BETA
     max_missed: int | None = MAX_MISSED_UPDATES
     g: float = STANDARD_GRAVITY
+    acc_compensation: bool = False
     name: str = field(init=False)
     state: PipelineState | None = field(init=False, default=None, repr=False)
 
@@ -206,7 +222,13 @@ class EstimationPipeline:
             att = self._att.init(eta)
         jerk = self._jerk.init(np.zeros((n, 3))) if self._jerk is not None else None
         self.state = PipelineState(
-            self._velocity.init(x0[:, 0:3], x0[:, 6:9]), att, jerk, eta.copy(), x0[:, 9:12].copy()
+            self._velocity.init(x0[:, 0:3], x0[:, 6:9]),
+            att,
+            jerk,
+            eta.copy(),
+            x0[:, 9:12].copy(),
+            v_prev=x0[:, 6:9].copy(),
+            lin_acc=np.zeros((n, 3)),
         )
 
     def observe(
@@ -231,6 +253,8 @@ class EstimationPipeline:
         eta, rate = s.eta, s.rate
         for i in range(n_imu):  # a loop over IMU sub-samples (time), not over vehicles
             g_i, a_i, m_i = sub(gyr, i), sub(acc, i), sub(mag, i)
+            if self.acc_compensation and a_i is not None:
+                a_i = a_i - (R_BI(eta) @ s.lin_acc[..., None])[..., 0]
             if self.attitude == "madgwick":
                 q, att = self._att.step(att, g_i, a_i, m_i if self.use_mag else None)
                 eta = quat_to_euler(q)
@@ -256,5 +280,6 @@ class EstimationPipeline:
             a_meas = None if f_B is None else inertial_acceleration(f_B, eta, self.g)
             j_est, j_state = self._jerk.step(s.jerk, a_meas)
             acc_I, jerk_I = j_est.value, j_est.rate
-        self.state = PipelineState(v_state, att, j_state, eta, rate)
+        lin_acc = (vel.rate - s.v_prev) / self.dt if self.acc_compensation else s.lin_acc
+        self.state = PipelineState(v_state, att, j_state, eta, rate, vel.rate, lin_acc)
         return StateEstimate(x=x, acc=acc_I, jerk=jerk_I)

@@ -30,8 +30,11 @@ vehicle's accelerometer reads ``[0, 0, T/m]`` at any attitude, so an acceleromet
 "level" (``docs/estimation.md``). The default measurement of (6.35) is therefore the
 motion-capture rigid-body attitude (Qualisys gives it; ``MocapConfig(attitude=True)``, switched on
 automatically); ``angle_measurement="accel-mag"`` selects the on-board measurement (roll and pitch
-from the accelerometer, yaw from the magnetometer) for comparison. Madgwick (β = 0.05) always
-uses the accelerometer and magnetometer, as in Section 8.2.
+from the accelerometer, yaw from the magnetometer) for comparison. Madgwick (β = 0.05) uses the
+accelerometer and magnetometer, as in Section 8.2, with the accelerometer compensated for the
+linear acceleration estimated from the mocap (``acc_compensation=True``, the default:
+``f_B − R_BI(η̂) â_I``, see :class:`~quadlab.estimation.pipeline.EstimationPipeline`); raw, its
+tilt estimate is pulled towards level at β and the loop limit-cycles (``docs/tracking.md``).
 
 **Faults.** A NaN, invalid or missing sample is no measurement for that vehicle: its filter
 predicts (the estimate holds the model) and counts the miss (:mod:`quadlab.estimation.faults`).
@@ -113,6 +116,10 @@ class EstimatedFeedback:
         Consecutive missed updates each filter tolerates before :class:`SensorTimeout`.
     beta : float
         Madgwick gain (Section 8.2: 0.05).
+    acc_compensation : bool
+        Subtract the mocap-derived linear acceleration from the accelerometer before the
+        attitude filter takes it as the gravity direction (module docstring). The jerk filter
+        always gets the raw accelerometer.
 
     Attributes
     ----------
@@ -134,6 +141,7 @@ class EstimatedFeedback:
         dt: float = DEFAULT_DT,
         max_missed: int | None = MAX_MISSED_UPDATES,
         beta: float = MADGWICK_BETA,
+        acc_compensation: bool = True,
     ) -> None:
         if not isinstance(plant, VehicleParams | VehicleBatch):
             raise TypeError(f"plant must be VehicleParams or VehicleBatch, got {type(plant)}")
@@ -188,6 +196,7 @@ class EstimatedFeedback:
             beta=beta,
             max_missed=max_missed,
             g=sensors.imu.gravity,
+            acc_compensation=acc_compensation,
         )
         self.name = self.pipeline.name
         self.within_period_offsets = (self.dt / _IMU_PER_PERIOD,)
@@ -228,9 +237,7 @@ class EstimatedFeedback:
         if self._states is None:
             raise RuntimeError("call reset(x0, rng) before sample_within_period()")
         xdot = self._xdot(x_true, u_applied)
-        reading, self._states["imu"] = self._imu.sample(
-            t, x_true, xdot, rng, self._states["imu"]
-        )
+        reading, self._states["imu"] = self._imu.sample(t, x_true, xdot, rng, self._states["imu"])
         self._imu_buffer.append(reading.as_update())
 
     def observe(

@@ -349,9 +349,11 @@ def run_bode(
             loop = outer_loop(sub, params, dt, plant=plant, rule=rule, weights=weights)
             for key, inp, outp in BODE_CHANNELS:
                 siso = loop[outp, inp]
-                resp = control.frequency_response(siso, omega)
-                mag = np.abs(resp.complex).reshape(-1)
-                phase = np.unwrap(np.angle(resp.complex).reshape(-1))
+                # plain ndarrays: python-control's NamedSignal arrays do not survive pickling
+                # (a unit's value travels back from a worker process)
+                G = np.array(control.frequency_response(siso, omega).complex, dtype=complex)
+                mag = np.abs(G).reshape(-1)
+                phase = np.unwrap(np.angle(G).reshape(-1))
                 # A double-integrator plant needs no steady actuation: r → u has a zero at
                 # z = 1, which evaluates to round-off (~1e-16); call it what it is.
                 dc_abs = abs(complex(np.squeeze(siso.dcgain())))

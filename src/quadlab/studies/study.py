@@ -1,0 +1,667 @@
+"""``quadlab study``: every study of Chapter 7 for every architecture, one report (issue 5).
+
+:func:`run_study` splits the work into independent :class:`~quadlab.studies.executor.WorkUnit` s,
+one batched simulation (or one cheap computation) each:
+
+==========================  =====================================================================
+unit id                     what it computes
+==========================  =====================================================================
+``design``                  :func:`~quadlab.control.design_all` — Q, R, K, eigenvalues vs thesis
+``bode-lqr-cascade``        :func:`~quadlab.studies.bode.run_bode` — Fig. 7.7
+``track-<arch>``            :func:`~quadlab.studies.track.run_track` — tracking with sensors and
+                            estimation in the loop (Sections 7.3–7.4); its ``estimation`` dict is
+                            the estimation study
+``step-<arch>``             :func:`~quadlab.studies.step.run_step_study` — Tables 7.3–7.26
+``robustness-<arch>``       :func:`~quadlab.studies.robustness.run_robustness` — the mass × inertia
+                            grid as one batched simulation (Section 7.2)
+``bench-<arch>``            :func:`~quadlab.studies.bench.bench_architecture` and the controller's
+                            own step time (the computation-time criterion of Chapter 8)
+==========================  =====================================================================
+
+:func:`~quadlab.studies.executor.run_units` runs them in this process, on a local process pool or
+on a Dask cluster. Every unit's seed is :func:`~quadlab.studies.executor.unit_seed` of the study
+seed and its id, so every number except the wall-clock timings of the ``bench-*`` units is the
+same whichever executor ran it. The values come back to this process, which writes
+
+* ``DIR/data/`` — the data behind every figure and table (Parquet and CSV, units in the column
+  names; see ``docs/study.md``),
+* ``DIR/report.html`` — the self-contained report (:mod:`quadlab.studies.study_report`),
+* ``DIR/results.json`` — every unit's summary, seed and provenance, and the ranking
+  (:func:`~quadlab.studies.executor.write_results`), written last.
+
+If a unit fails nothing is presented as complete: ``results.partial.json`` is written, a stale
+``report.html`` and stale data files are removed, and
+:class:`~quadlab.studies.executor.SweepIncomplete` is raised.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from quadlab.constants import ARCHITECTURES, DEFAULT_DT
+from quadlab.model.params import VehicleParams
+
+__all__ = [
+    "StudyPlan",
+    "StudyValues",
+    "StudyResult",
+    "plan_study",
+    "study_units",
+    "run_study",
+    "collect_values",
+    "TRACK_ARCHITECTURES",
+    "STUDY_NAME",
+    "REPORT_NAME",
+    "DATA_DIR",
+]
+
+STUDY_NAME = "study"
+REPORT_NAME = "report.html"
+DATA_DIR = "data"
+#: Architectures flown along the trajectory (Table 7.32 has five; fl-static-noint is the
+#: variant of Table 7.26, also flown here so that every architecture is ranked on all criteria).
+TRACK_ARCHITECTURES = ARCHITECTURES
+
+# What a full and a --quick run compute. The quick run keeps every section, every table and
+# every architecture, but shortens the trajectory, coarsens the robustness grid and the benchmark,
+# and draws the per-architecture detail figures only for the two architectures the thesis flew
+# (rendering some 75 figures takes longer than the quick study's whole budget).
+_FULL = {
+    "mass_scales": (0.5, 1.0, 1.5),
+    "inertia_scales": (0.25, 0.5, 1.0, 1.5, 2.0, 4.0),
+    "track_duration_s": None,  # the whole thesis trajectory (110 s)
+    "bench": {"single_s": 20.0, "batch": 1000, "batch_s": 2.0},
+    "controller_steps": 2000,
+    "figure_architectures": ARCHITECTURES,
+}
+_QUICK = {
+    "mass_scales": (1.0, 1.5),
+    "inertia_scales": (0.5, 1.0, 2.0),
+    "track_duration_s": 15.0,  # the take-off (0–10 s) and 5 s of hover at 1 m
+    "bench": {"single_s": 2.0, "batch": 20, "batch_s": 0.5},
+    "controller_steps": 400,
+    "figure_architectures": ("lqr-cascade", "fl-static"),  # Chapter 8's choice
+}
+
+
+# --------------------------------------------------------------------------------------------
+# Unit functions: module-level (workers import them by name), pure apart from the clock in
+# the benchmark, each taking the unit's seed.
+# --------------------------------------------------------------------------------------------
+
+
+def design_unit(*, seed: int, params: VehicleParams, weights: Mapping | None) -> dict:
+    """Every architecture's design (:meth:`ArchitectureDesign.to_dict`); ``seed`` unused."""
+    from quadlab.control.designs import design_all
+
+    return {a: d.to_dict() for a, d in design_all(params, DEFAULT_DT, weights).items()}
+
+
+def bode_unit(*, seed: int, params: VehicleParams, weights: Mapping | None):
+    """Fig. 7.7's frequency responses (:class:`~quadlab.studies.bode.BodeStudy`)."""
+    from quadlab.studies.bode import run_bode
+
+    return run_bode(params, DEFAULT_DT, weights=(weights or {}).get("lqr-cascade"))
+
+
+def step_unit(*, seed: int, architecture: str, params: VehicleParams, weights: Mapping | None):
+    """One architecture's step study (:class:`~quadlab.studies.step.StepStudy`)."""
+    from quadlab.studies.step import run_step_study
+
+    return run_step_study(architecture, params, DEFAULT_DT, (weights or {}).get(architecture))
+
+
+def robustness_unit(
+    *,
+    seed: int,
+    architecture: str,
+    params: VehicleParams,
+    weights: Mapping | None,
+    mass_scales: tuple[float, ...],
+    inertia_scales: tuple[float, ...],
+):
+    """One architecture's robustness grid, one batched simulation."""
+    from quadlab.studies.robustness import run_robustness
+
+    return run_robustness(
+        architecture,
+        params,
+        mass_scales,
+        inertia_scales,
+        DEFAULT_DT,
+        (weights or {}).get(architecture),
+    )
+
+
+def track_unit(*, seed: int, architecture: str, params: VehicleParams, duration_s: float | None):
+    """Trajectory tracking with sensor noise and the estimators in the loop; the unit's seed
+    seeds the sensor noise."""
+    from quadlab.studies.track import run_track
+
+    return run_track(architecture, params, seed=seed, duration_s=duration_s)
+
+
+def controller_step_time_s(architecture: str, n_steps: int, repeats: int = 5) -> float:
+    """Wall time of one ``controller.step`` for one vehicle, s (the fastest of ``repeats``
+    blocks of ``n_steps``, after a warm-up): the control law's own cost, without the plant."""
+    from quadlab.control.base import StateEstimate
+    from quadlab.control.factory import make_controller
+
+    ctrl = make_controller(architecture)
+    x = np.zeros((1, 12))
+    x[0, 2] = 1.0
+    est = StateEstimate(x, acc=np.zeros((1, 3)), jerk=np.zeros((1, 3)))
+    ref = np.array([[0.1, -0.1, 1.1, 0.05]])
+    ctrl.reset(est, ref)
+    for k in range(50):
+        ctrl.step(k * DEFAULT_DT, est, ref)
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(n_steps):
+            ctrl.step(k * DEFAULT_DT, est, ref)
+        best = min(best, (time.perf_counter() - t0) / n_steps)
+    return float(best)
+
+
+def bench_unit(
+    *,
+    seed: int,
+    architecture: str,
+    single_s: float,
+    batch: int,
+    batch_s: float,
+    controller_steps: int,
+) -> dict:
+    """Computation time: the closed loop per control step, and the controller's step alone."""
+    from quadlab.studies.bench import bench_architecture
+
+    b = bench_architecture(architecture, single_s, batch, batch_s)
+    out = b.to_dict()
+    out["closed_loop_step_s"] = b.single_wall_s / (b.single_sim_s / DEFAULT_DT)
+    out["controller_step_s"] = controller_step_time_s(architecture, controller_steps)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# The plan
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """What one run computes: architectures, grids, durations (see ``docs/study.md``)."""
+
+    quick: bool
+    seed: int
+    params: VehicleParams
+    weights: Mapping[str, Mapping] | None
+    mass_scales: tuple[float, ...]
+    inertia_scales: tuple[float, ...]
+    track_duration_s: float | None
+    bench: Mapping[str, float]
+    controller_steps: int
+    figure_architectures: tuple[str, ...] = ARCHITECTURES
+    architectures: tuple[str, ...] = ARCHITECTURES
+    track_architectures: tuple[str, ...] = TRACK_ARCHITECTURES
+
+    def describe(self) -> dict:
+        """JSON-ready summary for ``results.json`` and the report."""
+        return {
+            "quick": self.quick,
+            "seed": self.seed,
+            "architectures": list(self.architectures),
+            "track_architectures": list(self.track_architectures),
+            "mass_scales": list(self.mass_scales),
+            "inertia_scales": list(self.inertia_scales),
+            "track_duration_s": self.track_duration_s,
+            "bench": dict(self.bench),
+            "controller_steps": self.controller_steps,
+            "figure_architectures": list(self.figure_architectures),
+            "weights_overridden": bool(self.weights),
+            "dt_s": DEFAULT_DT,
+        }
+
+
+def plan_study(
+    *,
+    quick: bool = False,
+    params: VehicleParams | None = None,
+    weights: Mapping[str, Mapping] | None = None,
+    seed: int = 0,
+) -> StudyPlan:
+    """The plan of a full or ``quick`` run."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    if weights:
+        unknown = sorted(set(weights) - set(ARCHITECTURES))
+        if unknown:
+            raise ValueError(
+                f"weights: unknown architecture(s) {unknown}; allowed: {list(ARCHITECTURES)}"
+            )
+    cfg = _QUICK if quick else _FULL
+    return StudyPlan(
+        quick=bool(quick),
+        seed=int(seed),
+        params=VehicleParams.ardrone2() if params is None else params,
+        weights=dict(weights) if weights else None,
+        mass_scales=tuple(cfg["mass_scales"]),
+        inertia_scales=tuple(cfg["inertia_scales"]),
+        track_duration_s=cfg["track_duration_s"],
+        bench=dict(cfg["bench"]),
+        controller_steps=int(cfg["controller_steps"]),
+        figure_architectures=tuple(cfg["figure_architectures"]),
+    )
+
+
+def study_units(plan: StudyPlan):
+    """The work units of ``plan``: the slow ones (tracking) first, so a pool stays busy, and the
+    benchmarks last, when the fewest other units compete with them for the machine."""
+    from quadlab.studies.executor import WorkUnit
+
+    s, p, w = plan.seed, plan.params, plan.weights
+    units = [
+        WorkUnit.for_study(
+            f"track-{a}",
+            track_unit,
+            {"architecture": a, "params": p, "duration_s": plan.track_duration_s},
+            study_seed=s,
+        )
+        for a in plan.track_architectures
+    ]
+    units += [
+        WorkUnit.for_study("design", design_unit, {"params": p, "weights": w}, study_seed=s),
+        WorkUnit.for_study(
+            "bode-lqr-cascade", bode_unit, {"params": p, "weights": w}, study_seed=s
+        ),
+    ]
+    for a in plan.architectures:
+        units.append(
+            WorkUnit.for_study(
+                f"robustness-{a}",
+                robustness_unit,
+                {
+                    "architecture": a,
+                    "params": p,
+                    "weights": w,
+                    "mass_scales": plan.mass_scales,
+                    "inertia_scales": plan.inertia_scales,
+                },
+                study_seed=s,
+            )
+        )
+        units.append(
+            WorkUnit.for_study(
+                f"step-{a}",
+                step_unit,
+                {"architecture": a, "params": p, "weights": w},
+                study_seed=s,
+            )
+        )
+    units += [
+        WorkUnit.for_study(
+            f"bench-{a}",
+            bench_unit,
+            {"architecture": a, **plan.bench, "controller_steps": plan.controller_steps},
+            study_seed=s,
+        )
+        for a in plan.architectures
+    ]
+    return tuple(units)
+
+
+# --------------------------------------------------------------------------------------------
+# Values → summaries and files
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StudyValues:
+    """Every unit's value, by study, as the objects the studies return."""
+
+    plan: StudyPlan
+    designs: dict[str, dict]
+    bode: Any
+    steps: dict[str, Any]
+    robustness: dict[str, Any]
+    tracks: dict[str, Any]
+    bench: dict[str, dict]
+
+
+def collect_values(plan: StudyPlan, values: Mapping[str, Any]) -> StudyValues:
+    """Sort a complete run's values (keyed by unit id) into a :class:`StudyValues`."""
+    return StudyValues(
+        plan=plan,
+        designs=values["design"],
+        bode=values["bode-lqr-cascade"],
+        steps={a: values[f"step-{a}"] for a in plan.architectures},
+        robustness={a: values[f"robustness-{a}"] for a in plan.architectures},
+        tracks={a: values[f"track-{a}"] for a in plan.track_architectures},
+        bench={a: values[f"bench-{a}"] for a in plan.architectures},
+    )
+
+
+def _summary(unit_id: str, value: Any) -> Any:
+    """What ``results.json`` records of a unit's value: its summary, without time series."""
+    to_dict = getattr(value, "to_dict", None)
+    return to_dict() if callable(to_dict) else value
+
+
+def _replace_file(path: Path, write: Callable[[Path], Any]) -> Path:
+    """``write(tmp)`` to a temporary file beside ``path`` with the same suffix, then rename it
+    over ``path`` (atomic): a reader never sees half a table."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _write_frame(frame: pd.DataFrame, path: Path, metadata: Mapping | None = None) -> Path:
+    """A table as Parquet (``metadata`` as JSON under ``quadlab.study`` in the schema) or CSV."""
+    if path.suffix == ".csv":
+        from quadlab.studies.executor import write_atomic
+
+        return write_atomic(path, frame.to_csv(index=False))
+
+    def parquet(tmp: Path) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(frame, preserve_index=False)
+        if metadata is not None:
+            meta = dict(table.schema.metadata or {})
+            meta[b"quadlab.study"] = json.dumps(metadata).encode()
+            table = table.replace_schema_metadata(meta)
+        pq.write_table(table, tmp)
+
+    return _replace_file(path, parquet)
+
+
+#: Files a run writes in ``DATA_DIR`` (glob patterns), removed when a run is incomplete.
+_DATA_PATTERNS = (
+    "step-*.parquet",
+    "robustness-*.parquet",
+    "track-*.parquet",
+    "bode-*.parquet",
+    "*.csv",
+)
+
+
+def _write_data(sv: StudyValues, tables: Mapping[str, pd.DataFrame], data: Path) -> list[Path]:
+    """The data behind every figure and table (see ``docs/study.md``)."""
+    written = []
+    for a, study in sv.steps.items():
+        for sub, res in study.runs.items():
+            path = data / f"step-{a}-{sub}.parquet"
+            written.append(_replace_file(path, res.save))
+    for a, rob in sv.robustness.items():
+        written.append(_replace_file(data / f"robustness-{a}.parquet", rob.result.save))
+    for a, tr in sv.tracks.items():
+        written.append(_replace_file(data / f"track-{a}.parquet", tr.result.save))
+        meta = {"architecture": a, "seed": tr.seed, "attitude_filter": tr.attitude_filter}
+        written.append(
+            _write_frame(_estimates_frame(tr), data / f"track-{a}-estimates.parquet", meta)
+        )
+    written.append(
+        _write_frame(sv.bode.to_frame(), data / "bode-lqr-cascade.parquet", sv.bode.to_dict())
+    )
+    for name, frame in tables.items():
+        written.append(_write_frame(frame, data / f"{name}.csv"))
+    keep = set(written)
+    for pattern in _DATA_PATTERNS:  # files of an earlier run that this one did not write
+        for p in data.glob(pattern):
+            if p not in keep:
+                p.unlink(missing_ok=True)
+    return written
+
+
+def _estimates_frame(track) -> pd.DataFrame:
+    """The tracking run's estimates (:attr:`TrackStudy.estimates`) as a table, one row per
+    sample: ``t_s``, the estimated state ``est_<state>_<unit>``, the estimated and true inertial
+    acceleration (m/s²) and the estimated jerk (m/s³) where the architecture runs the jerk
+    filter."""
+    from quadlab.sim.result import STATE_COLUMNS
+
+    est = track.estimates
+    cols: dict[str, np.ndarray] = {"t_s": np.asarray(est["time"], dtype=float)}
+    x_hat = np.asarray(est["x_hat"], dtype=float)
+    for j, name in enumerate(STATE_COLUMNS):
+        cols[f"est_{name}"] = x_hat[:, j]
+    for key, prefix, unit in (
+        ("acc_hat", "est_a", "m_s2"),
+        ("jerk_hat", "est_j", "m_s3"),
+        ("acc_true", "true_a", "m_s2"),
+    ):
+        if est.get(key) is not None:
+            arr = np.asarray(est[key], dtype=float)
+            for j, axis in enumerate("xyz"):
+                cols[f"{prefix}{axis}_{unit}"] = arr[:, j]
+    return pd.DataFrame(cols)
+
+
+def _clear_stale(out: Path) -> None:
+    """Remove the report and data files of an earlier run (before an incomplete run reports)."""
+    (out / REPORT_NAME).unlink(missing_ok=True)
+    data = out / DATA_DIR
+    if data.is_dir():
+        for pattern in _DATA_PATTERNS:
+            for p in data.glob(pattern):
+                p.unlink(missing_ok=True)
+
+
+# --------------------------------------------------------------------------------------------
+# The result and the entry point
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """What :func:`run_study` wrote and found.
+
+    Attributes
+    ----------
+    out_dir, report_path, results_path : Path
+    data_files : tuple of Path
+        Every file under ``out_dir/data``.
+    quick : bool
+    seed : int
+    executor : str
+        Which executor ran the units.
+    n_units : int
+    elapsed_s : float
+        Wall time of the whole call (units, files and report), s.
+    sweep_s : float
+        Wall time of the units alone, s.
+    report_s : float
+        Wall time of drawing and rendering the report, s.
+    ranking : list of dict
+        Best first: ``{"rank", "architecture", "score", ...criteria}`` (see
+        :func:`quadlab.studies.study_report.compare_architectures`).
+    values : StudyValues
+        The full values (time series included), for scripts; not part of :meth:`to_dict`.
+    """
+
+    out_dir: Path
+    report_path: Path
+    results_path: Path
+    data_files: tuple[Path, ...]
+    quick: bool
+    seed: int
+    executor: str
+    n_units: int
+    elapsed_s: float
+    sweep_s: float
+    report_s: float
+    ranking: list[dict]
+    values: StudyValues = field(repr=False)
+
+    @property
+    def complete(self) -> bool:
+        """Always true: an incomplete run raises instead of returning."""
+        return True
+
+    def to_dict(self) -> dict:
+        """A compact summary for ``quadlab study --json``: paths, times, ranking."""
+        return {
+            "study": STUDY_NAME,
+            "complete": self.complete,
+            "quick": self.quick,
+            "seed": self.seed,
+            "executor": self.executor,
+            "n_units": self.n_units,
+            "elapsed_s": round(self.elapsed_s, 3),
+            "sweep_s": round(self.sweep_s, 3),
+            "report_s": round(self.report_s, 3),
+            "out_dir": str(self.out_dir),
+            "report": str(self.report_path),
+            "results": str(self.results_path),
+            "data_dir": str(self.out_dir / DATA_DIR),
+            "n_data_files": len(self.data_files),
+            "ranking": self.ranking,
+        }
+
+
+def run_study(
+    out_dir: str | Path,
+    *,
+    quick: bool = False,
+    config=None,
+    params: VehicleParams | None = None,
+    weights: Mapping[str, Mapping] | None = None,
+    seed: int = 0,
+    progress: bool = True,
+) -> StudyResult:
+    """Run every study for every architecture and write the report, results and data.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output directory (created): ``report.html``, ``results.json``, ``data/``.
+    quick : bool
+        A reduced run for smoke tests (shorter trajectory, coarser grid and benchmark; every
+        section still present, the report says it is a quick run).
+    config : ExecutionConfig, optional
+        Executor: ``workers=1`` in this process, ``workers=N`` a local pool, ``scheduler=…`` a Dask
+        cluster. Default: a local pool on every core.
+    params : VehicleParams, optional
+        Nominal vehicle (default AR.Drone 2.0, Table 7.1).
+    weights : mapping, optional
+        ``{architecture: {subsystem: {"Q": …, "R": …}}}`` overriding the thesis's weights in the
+        designs, steps, Bode plots and robustness grids. Not supported with tracking yet
+        (:func:`~quadlab.studies.track.run_track` designs from the thesis's weights), so it is
+        refused rather than silently applied to only part of the study.
+    seed : int
+        Study seed; each unit's seed is ``unit_seed(seed, unit_id)``.
+    progress : bool
+        Rich progress bar on stderr.
+
+    Returns
+    -------
+    StudyResult
+
+    Raises
+    ------
+    SweepIncomplete
+        A unit failed: ``results.partial.json`` is written, no report, no data.
+    ConnectionError
+        Dask: the scheduler cannot be reached or has no workers.
+    """
+    from quadlab.studies import study_report
+    from quadlab.studies.executor import (
+        RESULTS_NAME,
+        ExecutionConfig,
+        SweepIncomplete,
+        run_units,
+        write_atomic,
+        write_results,
+    )
+    from quadlab.studies.progress import make_progress
+    from quadlab.studies.report import render_html
+
+    t0 = time.perf_counter()
+    if weights:
+        raise ValueError(
+            "weights: run_study cannot apply design overrides to the tracking study yet "
+            "(run_track takes no weights); run `quadlab step`/`quadlab robustness` with "
+            "--config for overridden designs"
+        )
+    plan = plan_study(quick=quick, params=params, weights=weights, seed=seed)
+    config = config if config is not None else ExecutionConfig()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    units = study_units(plan)
+    run = run_units(units, config, progress=make_progress(progress, "quadlab study"))
+    summaries = {uid: _summary(uid, v) for uid, v in run.values.items()}
+    stripped = dataclasses.replace(run, values=summaries)
+    meta = {"name": STUDY_NAME, **plan.describe()}
+    if not run.complete:
+        _clear_stale(out)
+        write_results(stripped, out, study=meta)  # raises SweepIncomplete
+        raise SweepIncomplete(run)  # pragma: no cover - write_results always raises here
+
+    sv = collect_values(plan, run.values)
+    comparison = study_report.compare_architectures(sv)
+    tables = study_report.data_tables(sv, comparison)
+    data = out / DATA_DIR
+    data_names = sorted(
+        [f"{n}.csv" for n in tables]
+        + [f"step-{a}-{s}.parquet" for a, st in sv.steps.items() for s in st.runs]
+        + [f"robustness-{a}.parquet" for a in sv.robustness]
+        + [f"track-{a}.parquet" for a in sv.tracks]
+        + [f"track-{a}-estimates.parquet" for a in sv.tracks]
+        + ["bode-lqr-cascade.parquet"]
+    )
+    run_info = {
+        "executor": run.executor,
+        "n_units": len(units),
+        "sweep_s": run.elapsed_s,
+        "attempts": dict(run.attempts),
+        "data_files": [f"{DATA_DIR}/{n}" for n in data_names],
+    }
+    t_report = time.perf_counter()
+    report = study_report.build_report(sv, comparison, run_info)
+    try:
+        html = render_html(report)
+    finally:
+        study_report.close_figures(report)
+    report_s = time.perf_counter() - t_report
+    files = _write_data(sv, tables, data)
+    report_path = write_atomic(out / REPORT_NAME, html)
+    meta["ranking"] = comparison["ranking"]
+    results_path = write_results(stripped, out, study=meta)
+    assert results_path == out / RESULTS_NAME
+    return StudyResult(
+        out_dir=out,
+        report_path=report_path,
+        results_path=results_path,
+        data_files=tuple(sorted(files)),
+        quick=plan.quick,
+        seed=plan.seed,
+        executor=run.executor,
+        n_units=len(units),
+        elapsed_s=time.perf_counter() - t0,
+        sweep_s=run.elapsed_s,
+        report_s=report_s,
+        ranking=comparison["ranking"],
+        values=sv,
+    )

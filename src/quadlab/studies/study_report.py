@@ -1,0 +1,1376 @@
+"""The study's findings as a :class:`~quadlab.studies.report.Report`, and the tables behind it.
+
+Pure apart from drawing figures: :func:`compare_architectures` ranks the architectures on the
+criteria of Section 7.4 and Chapter 8, :func:`data_tables` gives the small tables written as CSV,
+and :func:`build_report` describes the report — the ranking card first, then the sections in the
+thesis's order (designs, steps, Bode plots, robustness, estimation, tracking), then computation
+time, the differences from the thesis with their causes, and the run's provenance. Every number
+is taken from the run's values; nothing is typed in here except the thesis's printed values,
+which come from the modules that hold them (:mod:`quadlab.control.designs`,
+:mod:`quadlab.studies.step`, :mod:`quadlab.studies.track`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from quadlab.constants import DEFAULT_DT
+from quadlab.control.designs import EIGENVALUE_TOLERANCE
+from quadlab.studies.criteria import CRITERIA
+from quadlab.studies.report import (
+    Cell,
+    Column,
+    Plot,
+    Ranking,
+    Report,
+    Section,
+    Table,
+    new_figure,
+)
+
+__all__ = [
+    "ARCH_LABELS",
+    "THESIS_ROW",
+    "compare_architectures",
+    "data_tables",
+    "build_report",
+    "close_figures",
+]
+
+#: How the report names each architecture (the thesis's names in Section 7.4 and Table 7.32).
+ARCH_LABELS = {
+    "lqr-single": "LQR single loop",
+    "lqr-cascade": "LQR inner–outer loop",
+    "fl-static": "Inner static FL loop",
+    "fl-static-noint": "Inner static FL, no integrators",
+    "fl-dynamic": "Dynamic FL",
+    "fl-cascade": "Inner–outer FL",
+}
+#: Row names of Table 7.32.
+THESIS_ROW = {
+    "lqr-single": "Single Loop",
+    "lqr-cascade": "Inner-Outer Loop",
+    "fl-static": "Inner SFL Loop",
+    "fl-dynamic": "DFL",
+    "fl-cascade": "Inner-Outer FL",
+}
+#: The architectures Chapter 8 flew: one linear, one nonlinear.
+THESIS_CHOICE = ("lqr-cascade", "fl-static")
+
+_DPI = 100
+_RMSE_KEYS = (("x_m", "x", "m"), ("y_m", "y", "m"), ("z_m", "z", "m"), ("yaw_deg", "ψ", "deg"))
+_VAR_KEYS = (
+    ("T_N2", "T", "N²"),
+    ("tau_phi_N2m2", "τφ", "N²·m²"),
+    ("tau_theta_N2m2", "τθ", "N²·m²"),
+    ("tau_psi_N2m2", "τψ", "N²·m²"),
+)
+#: A step metric differing from the thesis by more than this fraction is highlighted.
+_STEP_REL_TOL = 0.10
+#: An RMSE differing from Table 7.32 by more than this fraction is highlighted.
+_RMSE_REL_TOL = 0.10
+
+
+def _label(arch: str) -> str:
+    return ARCH_LABELS.get(arch, arch)
+
+
+def _f(v: Any) -> float:
+    """A float, NaN for missing."""
+    if v is None:
+        return math.nan
+    return float(v)
+
+
+def _ranks(values: Sequence[float], lower_is_better: bool = True) -> list[float]:
+    """Rank 1 = best, ties share the average rank, non-finite values rank last."""
+    from scipy.stats import rankdata
+
+    v = np.asarray(values, dtype=float)
+    key = np.where(np.isfinite(v), v if lower_is_better else -v, np.inf)
+    return [float(r) for r in rankdata(key, method="average")]
+
+
+# --------------------------------------------------------------------------------------------
+# The comparison (Section 7.4, Chapter 8)
+# --------------------------------------------------------------------------------------------
+
+
+def compare_architectures(sv) -> dict:
+    """The four criteria per architecture, their ranks and the mean rank (best first).
+
+    * **tracking** — position RMSE ``√(RMSE_x² + RMSE_y² + RMSE_z²)`` along the trajectory, m;
+    * **robustness** — fraction of the mass × inertia grid cells meeting every Chapter 7
+      criterion (higher is better);
+    * **actuation** — the geometric mean over T, τφ, τθ, τψ of the actuation variance (Chapter 8:
+      the variance about a 400-sample moving average) relative to the median architecture, –;
+      unit-free, and its ranking does not depend on how each quantity is normalised;
+    * **computation** — wall time of one controller step for one vehicle, s (the control law's
+      own cost; the closed-loop simulation time per step is reported beside it).
+
+    Non-finite values (a diverged run) rank last. The score is the mean of the four ranks.
+    """
+    archs = list(sv.plan.architectures)
+    rows = {}
+    for a in archs:
+        tr = sv.tracks.get(a)
+        rm = tr.rmse if tr is not None else {}
+        pos = math.sqrt(sum(_f(rm.get(k)) ** 2 for k in ("x_m", "y_m", "z_m")))
+        cells = sv.robustness[a].cells
+        var = tr.actuation_variance if tr is not None else {}
+        bench = sv.bench[a]
+        rows[a] = {
+            "architecture": a,
+            "position_rmse_m": pos,
+            "yaw_rmse_deg": _f(rm.get("yaw_deg")),
+            "robust_fraction": sum(bool(c["meets_criteria"]) for c in cells) / len(cells),
+            "stable_fraction": sum(bool(c["stable"]) for c in cells) / len(cells),
+            "grid_cells": len(cells),
+            **{f"var_{k}": _f(var.get(k)) for k, _, _ in _VAR_KEYS},
+            "controller_step_s": _f(bench["controller_step_s"]),
+            "closed_loop_step_s": _f(bench["closed_loop_step_s"]),
+        }
+    # actuation index: geometric mean of variance / median variance over the architectures
+    for k, _, _ in _VAR_KEYS:
+        vals = np.array([rows[a][f"var_{k}"] for a in archs])
+        med = np.nanmedian(np.where(np.isfinite(vals) & (vals > 0), vals, np.nan))
+        for a, v in zip(archs, vals, strict=True):
+            rows[a][f"rel_{k}"] = v / med if np.isfinite(v) and v > 0 else math.nan
+    for a in archs:
+        rel = [rows[a][f"rel_{k}"] for k, _, _ in _VAR_KEYS]
+        rows[a]["actuation_index"] = (
+            float(np.exp(np.mean(np.log(rel)))) if all(map(math.isfinite, rel)) else math.nan
+        )
+    criteria = {
+        "tracking": ("position_rmse_m", True),
+        "robustness": ("robust_fraction", False),
+        "actuation": ("actuation_index", True),
+        "computation": ("controller_step_s", True),
+    }
+    for name, (key, lower) in criteria.items():
+        for a, r in zip(archs, _ranks([rows[a][key] for a in archs], lower), strict=True):
+            rows[a][f"rank_{name}"] = r
+    for a in archs:
+        rows[a]["score"] = float(np.mean([rows[a][f"rank_{c}"] for c in criteria]))
+    order = sorted(archs, key=lambda a: (rows[a]["score"], archs.index(a)))
+    ranking = []
+    for i, a in enumerate(order, start=1):
+        r = rows[a]
+        ranking.append(
+            {
+                "rank": i,
+                "architecture": a,
+                "score": r["score"],
+                **{f"rank_{c}": r[f"rank_{c}"] for c in criteria},
+                "position_rmse_m": r["position_rmse_m"],
+                "robust_fraction": r["robust_fraction"],
+                "actuation_index": r["actuation_index"],
+                "controller_step_s": r["controller_step_s"],
+            }
+        )
+    return {"rows": rows, "ranking": ranking, "criteria": list(criteria)}
+
+
+# --------------------------------------------------------------------------------------------
+# Tables written as CSV
+# --------------------------------------------------------------------------------------------
+
+
+def _eigen_rows(designs: Mapping[str, Mapping]) -> list[dict]:
+    rows = []
+    for a, d in designs.items():
+        for sub, s in d["subsystems"].items():
+            thesis = s["thesis_eigenvalues"]
+            for i, (re, im) in enumerate(s["eigenvalues"]):
+                tre, tim = (None, None) if thesis is None else thesis[i]
+                diff = None if thesis is None else abs(complex(re, im) - complex(tre, tim))
+                rows.append(
+                    {
+                        "architecture": a,
+                        "subsystem": sub,
+                        "index": i,
+                        "re": re,
+                        "im": im,
+                        "thesis_re": tre,
+                        "thesis_im": tim,
+                        "abs_difference": diff,
+                        "table": s["eigenvalues_table"],
+                        "reproduced": s["reproduced"],
+                        "errata": s["errata"],
+                    }
+                )
+    return rows
+
+
+def data_tables(sv, comparison: Mapping) -> dict[str, pd.DataFrame]:
+    """The small tables behind the report's tables and bar charts, units in the column names."""
+    designs = sv.designs
+    gains = []
+    for a, d in designs.items():
+        for sub, s in d["subsystems"].items():
+            gains.append(
+                {
+                    "architecture": a,
+                    "subsystem": sub,
+                    "model": s["model"],
+                    "weights_table": s["weights_table"],
+                    "Q_diag": " ".join(f"{q:g}" for q in np.diag(np.asarray(s["Q"]))),
+                    "R_diag": " ".join(f"{r:g}" for r in np.diag(np.asarray(s["R"]))),
+                    "K": " ".join(repr(float(k)) for k in np.asarray(s["K"]).ravel()),
+                    "max_abs_difference": s["max_abs_difference"],
+                    "reproduced": s["reproduced"],
+                }
+            )
+    steps = []
+    for a, st in sv.steps.items():
+        for sub, m in st.metrics.items():
+            th = m.thesis or {}
+            steps.append(
+                {
+                    "architecture": a,
+                    "subsystem": sub,
+                    "amplitude": m.amplitude,
+                    "amplitude_unit": m.unit,
+                    "overshoot_percent": m.overshoot_percent,
+                    "settling_time_s": m.settling_time_s,
+                    "steady_state_error": m.steady_state_error,
+                    "meets_criteria": m.meets_criteria,
+                    "saturated_fraction": m.saturated_fraction,
+                    "thesis_overshoot_percent": th.get("overshoot_percent"),
+                    "thesis_settling_time_s": th.get("settling_time_s"),
+                    "thesis_table": th.get("table"),
+                }
+            )
+    cells = []
+    for a, rob in sv.robustness.items():
+        for c in rob.cells:
+            row = {
+                "architecture": a,
+                "mass_scale": c["mass_scale"],
+                "inertia_scale": c["inertia_scale"],
+                "behaviour": c["behaviour"],
+                "stable": c["stable"],
+                "meets_criteria": c["meets_criteria"],
+            }
+            for ax, m in c["axes"].items():
+                unit = "rad" if ax == "yaw" else "m"  # the yaw ramp's lag; position error
+                row[f"{ax}_overshoot_percent"] = m["overshoot_percent"]
+                row[f"{ax}_settling_time_s"] = m["settling_time_s"]
+                row[f"{ax}_steady_state_error_{unit}"] = m["steady_state_error"]
+            cells.append(row)
+    tracking, estimation = [], []
+    for a, tr in sv.tracks.items():
+        th = tr.thesis_rmse or {}
+        tracking.append(
+            {
+                "architecture": a,
+                **{f"rmse_{k}": _f(tr.rmse.get(k)) for k, _, _ in _RMSE_KEYS},
+                **{f"thesis_rmse_{k}": _f(th.get(k)) for k, _, _ in _RMSE_KEYS},
+                **{f"var_{k}": _f(tr.actuation_variance.get(k)) for k, _, _ in _VAR_KEYS},
+                "duration_s": float(tr.result.time[-1]),
+                "diverged": bool(tr.result.diverged.any()),
+            }
+        )
+        estimation.append({"architecture": a, **_estimation_flat(tr.estimation)})
+    bench = [
+        {
+            "architecture": a,
+            "controller_step_s": b["controller_step_s"],
+            "closed_loop_step_s": b["closed_loop_step_s"],
+            "realtime_factor": b["single"]["realtime_factor"],
+            "batch_vehicles": b["batch"]["vehicles"],
+            "vehicle_steps_per_s": b["batch"]["vehicle_steps_per_s"],
+        }
+        for a, b in sv.bench.items()
+    ]
+    ranking = pd.DataFrame(comparison["ranking"])
+    return {
+        "design-gains": pd.DataFrame(gains),
+        "design-eigenvalues": pd.DataFrame(_eigen_rows(designs)),
+        "step-metrics": pd.DataFrame(steps),
+        "bode-summary": pd.DataFrame(sv.bode.to_dict()["responses"]),
+        "robustness-cells": pd.DataFrame(cells),
+        "track-rmse": pd.DataFrame(tracking),
+        "estimation-errors": pd.DataFrame(estimation),
+        "computation": pd.DataFrame(bench),
+        "ranking": ranking,
+    }
+
+
+def _estimation_flat(est: Mapping) -> dict:
+    """``{"velocity": {"rms_m_s": [3], ...}, ...}`` as flat columns ``velocity_rms_x_m_s`` …"""
+    out = {}
+    for group, block in est.items():
+        if block is None:
+            continue
+        for key, val in block.items():
+            if isinstance(val, list | tuple | np.ndarray):
+                stat, _, unit = key.partition("_")
+                for axis, v in zip("xyz", val, strict=True):
+                    out[f"{group}_{stat}_{axis}_{unit}"] = _f(v)
+            else:
+                out[f"{group}_{key}"] = _f(val)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Figures of the study as a whole (the per-study figures come from their modules)
+# --------------------------------------------------------------------------------------------
+
+
+def _comparison_figure(comparison: Mapping, archs: Sequence[str]):
+    rows = comparison["rows"]
+    fig = new_figure(10.0, 5.4)
+    axes = fig.subplots(2, 2)
+    panels = [
+        ("position_rmse_m", "position RMSE (m)", 1.0, "tracking (lower is better)"),
+        (
+            "robust_fraction",
+            "grid cells meeting criteria (-)",
+            1.0,
+            "robustness (higher is better)",
+        ),
+        ("actuation_index", "actuation variance index (-)", 1.0, "actuation (lower is better)"),
+        ("controller_step_s", "controller step (µs)", 1e6, "computation (lower is better)"),
+    ]
+    names = [_label(a) for a in archs]
+    for ax, (key, xlabel, scale, title) in zip(axes.ravel(), panels, strict=True):
+        vals = np.array([rows[a][key] for a in archs], dtype=float) * scale
+        colours = ["#2d64a8" if a in THESIS_CHOICE else "#9aa7b8" for a in archs]
+        ax.barh(names, np.nan_to_num(vals), color=colours)  # categorical: names as units
+        for yi, v in enumerate(vals):
+            ax.text(
+                v if np.isfinite(v) else 0.0,
+                yi,
+                f" {v:.3g}" if np.isfinite(v) else " unstable",
+                va="center",
+                fontsize=7,
+            )
+        ax.tick_params(axis="y", labelsize=8)
+        ax.invert_yaxis()
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("architecture")
+        ax.set_title(title, fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+    fig.suptitle("Dark bars: the architectures the thesis chose to fly (Chapter 8)", fontsize=9)
+    return fig
+
+
+_CHANNEL_TITLE = {
+    "ref-output": "reference → output",
+    "noise-output": "noise → output",
+    "ref-actuation": "reference → actuation",
+}
+_SUB_TITLE = {"height": "Height", "x": "X inertial", "y": "Y inertial"}
+
+
+def _bode_figure(bode):
+    from quadlab.studies.bode import BODE_CHANNELS, BODE_SUBSYSTEMS
+
+    fig = new_figure(11.0, 8.2)
+    axes = fig.subplots(3, 3, sharex=True)
+    for i, sub in enumerate(BODE_SUBSYSTEMS):
+        for j, (key, _, _) in enumerate(BODE_CHANNELS):
+            ax = axes[i, j]
+            for plant, style in (("design", "-"), ("cascade", "--")):
+                try:
+                    r = bode.get(sub, key, plant)
+                except KeyError:
+                    continue
+                label = (
+                    "design model (inner loop ideal)" if plant == "design" else "with inner loop"
+                )
+                ax.semilogx(r.omega_rad_s, r.magnitude_db, style, lw=1.4, label=label)
+                if key == "ref-output" and r.bandwidth_rad_s and plant == "design":
+                    ax.axvline(r.bandwidth_rad_s, color="tab:green", lw=0.8, ls=":")
+            if key == "ref-output":
+                ax.axhline(-3.0, color="0.5", lw=0.8, ls=":")
+            unit = bode.get(sub, key).unit
+            ax.set_ylim(bottom=-100.0)  # below that is the roll-off to the Nyquist frequency
+            ax.set_title(f"{_SUB_TITLE[sub]}: {_CHANNEL_TITLE[key]}", fontsize=9)
+            ax.set_ylabel(f"|G| (dB re 1 {unit})")
+            ax.grid(alpha=0.3, which="both")
+            if i == 2:
+                ax.set_xlabel("frequency ω (rad/s)")
+    axes[1, 0].legend(fontsize=7, frameon=False, loc="lower left")
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+
+def _ranking_card(comparison: Mapping) -> Ranking:
+    return Ranking(
+        "overall",
+        "Architectures, best first",
+        "mean rank over tracking, robustness, actuation and computation",
+        "rank",
+        [(_label(r["architecture"]), r["score"]) for r in comparison["ranking"]],
+        lower_is_better=True,
+        decimals=2,
+        note="Each criterion ranks the architectures 1 (best) to 6; the score is the mean of the "
+        "four ranks. The criteria and their values are in Section 1.",
+    )
+
+
+def _comparison_section(sv, comparison) -> Section:
+    archs = list(sv.plan.architectures)
+    rows = comparison["rows"]
+    cols = [
+        Column("architecture", "Architecture"),
+        Column("id", "Id"),
+        Column("rmse", "Position RMSE", "m", 4),
+        Column("robust", "Grid cells meeting criteria", "-", 2),
+        Column("actuation", "Actuation variance index", "-", 2),
+        Column("controller", "Controller step", "µs", 1),
+        Column("score", "Mean rank", "rank", 2),
+    ]
+    keys = [
+        ("rmse", "position_rmse_m", 1.0, True),
+        ("robust", "robust_fraction", 1.0, False),
+        ("actuation", "actuation_index", 1.0, True),
+        ("controller", "controller_step_s", 1e6, True),
+        ("score", "score", 1.0, True),
+    ]
+    best = {}
+    for ck, key, _, lower in keys:
+        vals = [rows[a][key] for a in archs]
+        fin = [v for v in vals if math.isfinite(v)]
+        best[ck] = (min(fin) if lower else max(fin)) if fin else None
+    table_rows = []
+    for a in archs:
+        row: list[Any] = [_label(a), a]
+        for ck, key, scale, _ in keys:
+            v = rows[a][key]
+            shown = v * scale if math.isfinite(v) else None
+            if best[ck] is not None and v == best[ck]:
+                row.append(Cell(shown, "best of the six", "good"))
+            elif ck == "rmse" and not math.isfinite(v):
+                row.append(Cell(None, "diverged during tracking", "bad"))
+            else:
+                row.append(shown)
+        table_rows.append(row)
+    table = Table("comparison", "The four criteria of Section 7.4 and Chapter 8", cols, table_rows)
+    rank_rows = [
+        [
+            r["rank"],
+            r["architecture"],
+            r["rank_tracking"],
+            r["rank_robustness"],
+            r["rank_actuation"],
+            r["rank_computation"],
+            r["score"],
+        ]
+        for r in comparison["ranking"]
+    ]
+    ranks = Table(
+        "ranks",
+        "Ranks per criterion (1 = best; ties share the mean rank)",
+        [
+            Column("rank", "Overall"),
+            Column("architecture", "Id"),
+            Column("tracking", "Tracking", "rank", 1),
+            Column("robustness", "Robustness", "rank", 1),
+            Column("actuation", "Actuation", "rank", 1),
+            Column("computation", "Computation", "rank", 1),
+            Column("score", "Mean", "rank", 2),
+        ],
+        rank_rows,
+    )
+    blocks: list[Any] = [
+        "Section 7.4 compares the architectures on tracking error and actuation; Chapter 8 "
+        "chooses which to fly on tracking error, robustness to model errors and computational "
+        "cost. The four criteria, measured in this run: position RMSE along the trajectory; "
+        "the fraction of the mass × inertia grid whose responses meet every Chapter 7 criterion; "
+        "an actuation variance index (the geometric mean over T, τφ, τθ, τψ of each variance "
+        "about a 400-sample moving average, as in Chapter 8, relative to the median "
+        "architecture); and the wall time of one controller step (Section 8; the closed-loop "
+        "step, plant included, is in Section 8 too but not ranked: the plant's share is the "
+        "same for every architecture). Later tables name the architectures by their id.",
+        table,
+        ranks,
+        Plot(
+            "comparison",
+            _comparison_figure(comparison, archs),
+            "The four criteria per architecture.",
+            dpi=_DPI,
+        ),
+        *_thesis_choice_text(sv, comparison),
+    ]
+    return Section("comparison", "Architecture comparison", blocks)
+
+
+def _thesis_choice_text(sv, comparison) -> list[str]:
+    rows = comparison["rows"]
+    out = []
+    fs, fc = rows.get("fl-static"), rows.get("fl-cascade")
+    if fs and fc:
+        rmse_cmp = "lower" if fc["position_rmse_m"] < fs["position_rmse_m"] else "not lower"
+        rob_cmp = (
+            "more"
+            if fs["robust_fraction"] > fc["robust_fraction"]
+            else ("equally" if fs["robust_fraction"] == fc["robust_fraction"] else "less")
+        )
+        cpu_cmp = "cheaper" if fs["controller_step_s"] < fc["controller_step_s"] else "dearer"
+        out.append(
+            "Chapter 8 flew Inner static FL rather than Inner–outer FL because, although the "
+            "latter had a slightly lower tracking RMSE, the former was more robust and "
+            "computationally less demanding. In this run Inner–outer FL's position RMSE is "
+            f"{rmse_cmp} ({fc['position_rmse_m']:.4f} m against {fs['position_rmse_m']:.4f} m), "
+            f"Inner static FL is {rob_cmp} robust ({fs['robust_fraction']:.2f} against "
+            f"{fc['robust_fraction']:.2f} of the grid) and {cpu_cmp} per step "
+            f"({fs['controller_step_s'] * 1e6:.0f} µs against {fc['controller_step_s'] * 1e6:.0f} "
+            "µs)."
+        )
+    lin = [a for a in ("lqr-single", "lqr-cascade") if a in rows]
+    if len(lin) == 2:
+        s, c = rows["lqr-single"], rows["lqr-cascade"]
+        out.append(
+            "Of the linear architectures the thesis flew the inner–outer loop. Here its "
+            f"actuation variance index is {c['actuation_index']:.2f} against the single loop's "
+            f"{s['actuation_index']:.2f} (Section 7.4: the inner loop needs smaller, smoother "
+            f"moments), and {c['robust_fraction']:.2f} of the grid meets the criteria against "
+            f"{s['robust_fraction']:.2f}."
+        )
+    return out
+
+
+def _q_text(M) -> str:
+    M = np.asarray(M, dtype=float)
+    if M.size == 1:
+        return f"{M.item():g}"
+    if np.count_nonzero(M - np.diag(np.diag(M))) == 0:
+        return "diag(" + ", ".join(f"{v:g}" for v in np.diag(M)) + ")"
+    return "full " + str(M.tolist())
+
+
+def _design_section(sv) -> Section:
+    designs = sv.designs
+    overview = []
+    n_printed = n_ok = 0
+    for a, d in designs.items():
+        for sub, s in d["subsystems"].items():
+            diff, ok = s["max_abs_difference"], s["reproduced"]
+            if ok is not None:
+                n_printed += 1
+                n_ok += bool(ok)
+            if ok is False:
+                note = s["errata"] or "not reproduced; no known cause"
+                ok_cell = Cell("no", note, "warn" if s["errata"] else "bad")
+                diff_cell = Cell(diff, note, "warn" if s["errata"] else "bad")
+            else:
+                ok_cell = {True: "yes", None: "—"}[ok]
+                diff_cell = diff
+            overview.append(
+                [
+                    a,
+                    sub,
+                    f"{s['weights_table'] or 'override'} / {s['eigenvalues_table'] or '—'}",
+                    _q_text(s["Q"]),
+                    _q_text(s["R"]),
+                    ", ".join(f"{k:.3g}" for k in np.asarray(s["K"]).ravel()),
+                    diff_cell,
+                    ok_cell,
+                ]
+            )
+    blocks: list[Any] = [
+        f"Every gain is designed with lqrd at dt = {DEFAULT_DT} s on the integral-augmented "
+        "model, integrator state last (errata item 6), and its discrete closed-loop eigenvalues "
+        "are paired one-to-one with the printed ones. "
+        f"{n_ok} of the {n_printed} printed eigenvalue sets reproduce within "
+        f"{EIGENVALUE_TOLERANCE:g}; each that does not is highlighted with its cause. "
+        "Table 7.26 (fl-static-noint) prints weights but no eigenvalues.",
+        Table(
+            "design-overview",
+            "Weights, gains and agreement with the thesis per subsystem",
+            [
+                Column("architecture", "Id"),
+                Column("subsystem", "Subsystem"),
+                Column("tables", "Tables Q,R / λ"),
+                Column("q", "Q"),
+                Column("r", "R"),
+                Column("k", "K̄ (u = −K̄ x̄)"),
+                Column("max-diff", "max |λ − λ_thesis|", "-", 6),
+                Column("reproduced", "Reproduced"),
+            ],
+            overview,
+        ),
+    ]
+    for a, d in designs.items():
+        rows = []
+        for sub, s in d["subsystems"].items():
+            thesis = s["thesis_eigenvalues"]
+            for i, (re, im) in enumerate(s["eigenvalues"]):
+                if thesis is None:
+                    rows.append([sub, re, im, None, None, None])
+                    continue
+                tre, tim = thesis[i]
+                diff = abs(complex(re, im) - complex(tre, tim))
+                if diff > EIGENVALUE_TOLERANCE:
+                    note = s["errata"] or "not reproduced; no known cause"
+                    tone = "warn" if s["errata"] else "bad"
+                    rows.append(
+                        [
+                            sub,
+                            Cell(re, note, tone),
+                            Cell(im, note, tone),
+                            tre,
+                            tim,
+                            Cell(diff, note, tone),
+                        ]
+                    )
+                else:
+                    rows.append([sub, re, im, tre, tim, diff])
+        tables = sorted({s["eigenvalues_table"] for s in d["subsystems"].values()} - {None})
+        where = ", ".join(f"Table {t}" for t in tables) if tables else "no printed table"
+        blocks.append(
+            Table(
+                f"eig-{a}",
+                f"{a}: discrete closed-loop eigenvalues, ours beside {where}",
+                [
+                    Column("subsystem", "Subsystem"),
+                    Column("re", "Re λ", "-", 4),
+                    Column("im", "Im λ", "-", 4),
+                    Column("thesis-re", "Re λ, thesis", "-", 4),
+                    Column("thesis-im", "Im λ, thesis", "-", 4),
+                    Column("diff", "|λ − λ_thesis|", "-", 6),
+                ],
+                rows,
+            )
+        )
+    return Section("design", "Designs and closed-loop eigenvalues (Tables 7.2–7.26)", blocks)
+
+
+def _step_section(sv) -> Section:
+    from quadlab.studies.figures import step_figure
+
+    rows = []
+    differ = (
+        f"differs from the thesis by more than {_STEP_REL_TOL:.0%}: the thesis does not print its "
+        "step set-up (step size, what else is closed); errata item 8"
+    )
+    miss = (
+        "misses a Chapter 7 criterion (settling < 6 s for positions, < 1 s attitude and rates, "
+        "< 3 s yaw; overshoot < 2 %; no steady-state error)"
+    )
+    for a, st in sv.steps.items():
+        for sub, m in st.metrics.items():
+            th = m.thesis or {}
+            ts, tts = m.settling_time_s, th.get("settling_time_s")
+            mp, tmp = m.overshoot_percent, th.get("overshoot_percent")
+            ts_cell: Any = ts
+            if ts is not None and tts and abs(ts - tts) > _STEP_REL_TOL * tts:
+                ts_cell = Cell(ts, differ)
+            mp_cell: Any = mp
+            if tmp is not None and abs(mp - tmp) > max(0.5, _STEP_REL_TOL * tmp):
+                mp_cell = Cell(mp, differ)
+            rows.append(
+                [
+                    a,
+                    f"{sub}, {m.amplitude:g} {m.unit}",
+                    mp_cell,
+                    tmp,
+                    ts_cell,
+                    tts,
+                    th.get("table") or "—",
+                    "yes" if m.meets_criteria else Cell("no", miss, "bad"),
+                    100.0 * m.saturated_fraction,
+                ]
+            )
+    blocks: list[Any] = [
+        "Each subsystem is stepped on the full nonlinear closed loop with the true state fed back "
+        "and the actuation chain (mixing, PWM curves, saturation) in the loop; inner-loop steps "
+        "open the outer loop (Tables 7.6, 7.12, 7.21). Mp is the overshoot, ts the settling "
+        "time in the 2 % band. The thesis prints no x/y steps for fl-dynamic and fl-cascade, "
+        "nor a pitch-rate step.",
+        Table(
+            "step-metrics",
+            "Step responses beside Tables 7.3–7.26",
+            [
+                Column("architecture", "Id"),
+                Column("subsystem", "Step"),
+                Column("overshoot", "Mp", "%", 2),
+                Column("overshoot-thesis", "Mp, thesis", "%", 2),
+                Column("settling", "ts", "s", 2),
+                Column("settling-thesis", "ts, thesis", "s", 2),
+                Column("table", "Table"),
+                Column("meets", "Met"),
+                Column("saturated", "Sat.", "%", 1),
+            ],
+            rows,
+        ),
+    ]
+    for a in sv.plan.figure_architectures:
+        st = sv.steps[a]
+        blocks.append(
+            Plot(
+                f"step-{a}",
+                step_figure(st),
+                f"{a}: step responses (top) and the applied force or moment "
+                "(bottom), as Figs. 7.2–7.12.",
+                dpi=_DPI,
+            )
+        )
+    return Section("steps", "Step responses and actuation (Section 7.1)", blocks)
+
+
+def _span(values: Sequence[float | None], decimals: int) -> str:
+    """``"0.72–0.73"`` (or one value) with the report's number format."""
+    from quadlab.studies.report import format_number
+
+    v = [float(x) for x in values if x is not None]
+    lo, hi = format_number(min(v), decimals), format_number(max(v), decimals)
+    return lo if lo == hi else f"{lo} to {hi}"
+
+
+def _bode_section(sv) -> Section:
+    bode = sv.bode
+    outs = [r for r in bode.responses if r.channel == "ref-output"]
+    act_peaks = [bode.get(r.subsystem, "ref-actuation", r.plant).peak_db for r in outs]
+    rows = []
+    for r_out in [r for r in bode.responses if r.channel == "ref-output"]:
+        sub, plant = r_out.subsystem, r_out.plant
+        noise = bode.get(sub, "noise-output", plant)
+        act = bode.get(sub, "ref-actuation", plant)
+        n30 = float(np.interp(30.0, noise.omega_rad_s, noise.magnitude_db))
+        rows.append(
+            [
+                _SUB_TITLE[sub],
+                "design model" if plant == "design" else "with inner loop",
+                r_out.dc_gain_db,
+                r_out.bandwidth_rad_s,
+                noise.peak_db,
+                n30,
+                act.peak_db,
+                act.unit,
+                act.peak_rad_s,
+            ]
+        )
+    return Section(
+        "bode",
+        "Frequency responses of the outer loops (Fig. 7.7)",
+        [
+            "The height, x and y loops of lqr-cascade as discrete closed loops: zero-order-hold "
+            "plant, the discrete lqrd gains of Tables 7.2 and 7.8, and the controller's "
+            "integrator rule. Noise is added to the position measurement seen by the feedback "
+            "and the integrator; actuation is T − m g for height and the attitude reference "
+            "θ_ref / φ_ref for x and y. Dashed: x and y with the inner attitude loop (Table 7.5) "
+            "closed, as the controller really runs. The thesis states a 0 dB static gain from "
+            "reference to output and a bandwidth of roughly 1 rad/s; here the static gain is "
+            f"{_span([r.dc_gain_db for r in outs], 2)} dB and the −3 dB bandwidth "
+            f"{_span([r.bandwidth_rad_s for r in outs], 2)} rad/s, and reference → actuation "
+            "is band-pass (no steady actuation: the plants are double integrators) with its "
+            f"peak at {_span(act_peaks, 1)} dB, i.e. attenuated.",
+            Plot(
+                "bode",
+                _bode_figure(bode),
+                "Magnitude of the nine responses of Fig. 7.7; dotted green: −3 dB bandwidth.",
+                dpi=_DPI,
+            ),
+            Table(
+                "bode-summary",
+                "Static gain, bandwidth and peaks",
+                [
+                    Column("subsystem", "Subsystem"),
+                    Column("plant", "Loop"),
+                    Column("dc", "r → y static gain", "dB", 2),
+                    Column("bandwidth", "−3 dB bandwidth", "rad/s", 3),
+                    Column("noise-peak", "n → y peak", "dB", 2),
+                    Column("noise-30", "n → y at 30 rad/s", "dB", 1),
+                    Column("act-peak", "r → u peak", "dB", 2),
+                    Column("act-unit", "r → u unit"),
+                    Column("act-peak-w", "r → u peak at", "rad/s", 2),
+                ],
+                rows,
+            ),
+        ],
+    )
+
+
+def _robustness_section(sv) -> Section:
+    from quadlab.studies.figures import robustness_map, robustness_responses
+
+    rows = []
+    for a, rob in sv.robustness.items():
+        beh = [c["behaviour"] for c in rob.cells]
+        n = len(beh)
+        meets = sum(bool(c["meets_criteria"]) for c in rob.cells)
+        rows.append(
+            [
+                a,
+                n,
+                beh.count("settled"),
+                beh.count("oscillatory"),
+                beh.count("unstable"),
+                meets,
+                meets / n,
+            ]
+        )
+    plan = sv.plan
+    blocks: list[Any] = [
+        "Every cell of the grid is a plant whose mass and three inertias are scaled (mass "
+        f"× {', '.join(f'{m:g}' for m in plan.mass_scales)}; inertia × "
+        f"{', '.join(f'{i:g}' for i in plan.inertia_scales)}); the controller keeps the nominal "
+        "design. References as Section 7.2: 3 m steps on x, y and z and a 0.1 rad/s yaw ramp. "
+        "A cell meets the criteria if every axis does (positions settle within "
+        f"{CRITERIA['position'].settling_time_s:g} s with < 2 % overshoot and no steady-state "
+        "error; the yaw ramp's error settles to its constant lag within "
+        f"{CRITERIA['yaw'].settling_time_s:g} s).",
+        Table(
+            "robustness-summary",
+            "Robustness grid per architecture",
+            [
+                Column("architecture", "Id"),
+                Column("cells", "Cells"),
+                Column("settled", "Settled"),
+                Column("oscillatory", "Oscillatory"),
+                Column("unstable", "Unstable"),
+                Column("meets", "Meet criteria"),
+                Column("fraction", "Fraction meeting", "-", 2),
+            ],
+            rows,
+        ),
+    ]
+    for a, rob in sv.robustness.items():
+        blocks.append(
+            Plot(
+                f"robustness-map-{a}",
+                robustness_map(rob),
+                f"{a}: behaviour per cell; ✓ meets every criterion; the number is the "
+                "worst position settling time.",
+                dpi=_DPI,
+            )
+        )
+        if a not in plan.figure_architectures:
+            continue
+        blocks.append(
+            Plot(
+                f"robustness-responses-{a}",
+                robustness_responses(rob),
+                f"{a}: every cell's response overlaid (Figs. 7.13–7.22).",
+                dpi=_DPI,
+            )
+        )
+    return Section("robustness", "Robustness to mass and inertia (Section 7.2)", blocks)
+
+
+#: figures_track's figures shown in the estimation section; the others go to tracking.
+_ESTIMATION_FIGURES = ("velocity_estimation", "jerk_estimation", "attitude_estimation")
+
+
+def track_figures(sv) -> dict[str, dict]:
+    """figures_track's figures of the tracking runs of ``plan.figure_architectures``, by
+    architecture and name.
+
+    Its ``trajectory_3d`` is replaced by :func:`_trajectories_figure`, which overlays every
+    architecture (as Figs. 7.27(a) and 7.30(a) do) beside a top view; the histograms need the
+    run to reach the start of the racetrack.
+    """
+    from quadlab.studies import figures_track as ft
+
+    out = {}
+    for a in sv.plan.figure_architectures:
+        tr = sv.tracks.get(a)
+        if tr is None:
+            continue
+        figs = {
+            "positions": ft.positions(tr),
+            "euler_angles": ft.euler_angles(tr),
+            "forces_moments": ft.forces_moments(tr),
+            "pwm": ft.pwm(tr),
+        }
+        if tr.result.time[-1] >= ft.TRACKING_START_S:
+            figs["error_histograms"] = ft.error_histograms(tr)
+        figs["velocity_estimation"] = ft.velocity_estimation(tr)
+        figs["attitude_estimation"] = ft.attitude_estimation(tr)
+        if tr.estimates.get("jerk_hat") is not None:
+            figs["jerk_estimation"] = ft.jerk_estimation(tr)
+        out[a] = figs
+    return out
+
+
+def _trajectories_figure(tracks: Mapping):
+    fig = new_figure(11.0, 4.8)
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    ax2 = fig.add_subplot(1, 2, 2)
+    ref = next(iter(tracks.values())).result.references[0]
+    ax3.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", lw=1.0, label="reference")
+    ax2.plot(ref[:, 0], ref[:, 1], "k--", lw=1.0, label="reference")
+    for a, tr in tracks.items():
+        x = tr.result.states[0]
+        ax3.plot(x[:, 0], x[:, 1], x[:, 2], lw=0.9, label=_label(a))
+        ax2.plot(x[:, 0], x[:, 1], lw=0.9, label=_label(a))
+    ax3.set_xlabel("x (m)")
+    ax3.set_ylabel("y (m)")
+    ax3.set_zlabel("z (m)")
+    ax3.set_title("3-D path, take-off included", fontsize=9)
+    ax2.set_xlabel("x (m)")
+    ax2.set_ylabel("y (m)")
+    ax2.set_aspect("equal", adjustable="datalim")
+    ax2.set_title("top view", fontsize=9)
+    ax2.grid(alpha=0.3)
+    ax2.legend(fontsize=7, frameon=False, loc="best")
+    return fig
+
+
+def _estimation_section(sv, figs: Mapping[str, dict]) -> Section:
+    vel_rows, att_rows = [], []
+    for a, tr in sv.tracks.items():
+        est = tr.estimation
+        vel, att, jerk = est["velocity"], est["attitude"], est.get("jerk")
+        vel_rows.append([a, *map(_f, vel["rms_m_s"]), *map(_f, vel["max_m_s"])])
+        att_rows.append(
+            [
+                a,
+                _f(att["roll_rms_deg"]),
+                _f(att["pitch_rms_deg"]),
+                _f(att["yaw_rms_deg"]),
+                *(map(_f, jerk["rms_m_s3"]) if jerk else (None, None, None)),
+            ]
+        )
+    vel_cols = [Column("architecture", "Id")]
+    vel_cols += [Column(f"rms-{ax}", f"RMS v{ax}", "m/s", 4) for ax in "xyz"]
+    vel_cols += [Column(f"max-{ax}", f"max |e v{ax}|", "m/s", 4) for ax in "xyz"]
+    att_cols = [
+        Column("architecture", "Id"),
+        Column("roll", "RMS φ", "deg", 3),
+        Column("pitch", "RMS θ", "deg", 3),
+        Column("yaw", "RMS ψ", "deg", 3),
+    ]
+    att_cols += [Column(f"jerk-{ax}", f"RMS {ax}⁽³⁾", "m/s³", 3) for ax in "xyz"]
+    blocks: list[Any] = [
+        "The estimators of Chapter 6 run inside every tracking flight of Section 7.4, with "
+        "zero-mean Gaussian sensor noise of Tables 7.27–7.29: the velocity filters (Table 7.30), "
+        "the jerk filters (Table 7.31; only fl-dynamic and fl-cascade need the jerk) and the "
+        f"attitude filter ({_attitude_filter(sv)}). The thesis shows the errors as figures only "
+        "(Figs. 7.23–7.26) and judges them by their maximum; the tables give RMS and maximum "
+        "errors against the true state of the same run, whole run.",
+        Table("estimation", "Velocity estimation errors (Section 7.3.1)", vel_cols, vel_rows),
+        Table(
+            "estimation-attitude",
+            "Attitude and jerk estimation errors (Section 7.3.2; — where no jerk filter runs)",
+            att_cols,
+            att_rows,
+        ),
+    ]
+    for a, by_name in figs.items():
+        for name in _ESTIMATION_FIGURES:
+            if name in by_name:
+                blocks.append(
+                    Plot(
+                        f"est-{a}-{_slug(name)}",
+                        by_name[name],
+                        f"{a}: {_CAPTIONS[name]}.",
+                        dpi=_DPI,
+                    )
+                )
+    return Section("estimation", "Estimation (Section 7.3)", blocks)
+
+
+def _attitude_filter(sv) -> str:
+    names = sorted({getattr(t, "attitude_filter", "?") for t in sv.tracks.values()})
+    return ", ".join(names)
+
+
+def _slug(name: str) -> str:
+    return name.replace("_", "-")
+
+
+_CAPTIONS = {
+    "positions": "x, y, z and ψ against their references (Figs. 7.27(b–d), 7.30(b–d))",
+    "euler_angles": "roll, pitch and yaw, true and estimated (Figs. 7.28, 7.31)",
+    "forces_moments": "commanded thrust and moments (Figs. 7.29, 7.32)",
+    "pwm": "PWM command per rotor, saturation limits dashed (Figs. 8.7, 8.13)",
+    "error_histograms": "absolute tracking error from 20 s, when the racetrack starts "
+    "(Figs. 8.8, 8.14)",
+    "velocity_estimation": "true and estimated velocities and the absolute error "
+    "(Figs. 7.23, 7.24)",
+    "jerk_estimation": "true and estimated jerk and the absolute error (Figs. 7.25, 7.26)",
+    "attitude_estimation": "attitude estimation error",
+}
+
+#: Actuation variances are shown scaled: (key, label, scale, unit).
+_VAR_SHOWN = (
+    ("T_N2", "var T", 1e4, "10⁻⁴ N²"),
+    ("tau_phi_N2m2", "var τφ", 1e6, "10⁻⁶ N²·m²"),
+    ("tau_theta_N2m2", "var τθ", 1e6, "10⁻⁶ N²·m²"),
+    ("tau_psi_N2m2", "var τψ", 1e6, "10⁻⁶ N²·m²"),
+)
+
+
+def _tracking_section(sv, figs: Mapping[str, dict]) -> Section:
+    plan = sv.plan
+    quick_note = (
+        f"quick run: {plan.track_duration_s:g} s of the trajectory, not comparable with Table 7.32"
+    )
+    rows = []
+    for a, tr in sv.tracks.items():
+        th = tr.thesis_rmse
+        row: list[Any] = [a]
+        for k, _, _ in _RMSE_KEYS:
+            v = _f(tr.rmse.get(k))
+            t = None if th is None else _f(th.get(k))
+            if not math.isfinite(v):
+                row.append(Cell(None, "diverged", "bad"))
+            elif plan.quick and t is not None:
+                row.append(Cell(v, quick_note))
+            elif t is not None and abs(v - t) > _RMSE_REL_TOL * t:
+                row.append(Cell(v, _RMSE_NOTE))
+            else:
+                row.append(v)
+            row.append(t)
+        rows.append(row)
+    cols = [Column("architecture", "Id")]
+    for k, lab, u in _RMSE_KEYS:
+        axis = k.split("_")[0]
+        cols += [Column(f"rmse-{axis}", lab, u, 4), Column(f"thesis-{axis}", f"{lab}, 7.32", u, 4)]
+    var_rows = [
+        [a, *[_f(tr.actuation_variance.get(k)) * sc for k, _, sc, _ in _VAR_SHOWN]]
+        for a, tr in sv.tracks.items()
+    ]
+    var_cols = [Column("architecture", "Id")] + [
+        Column(f"var-{k.split('_N')[0].replace('_', '-').lower()}", lab, u, 3)
+        for k, lab, _, u in _VAR_SHOWN
+    ]
+    duration = (
+        "the whole trajectory"
+        if plan.track_duration_s is None
+        else f"the first {plan.track_duration_s:g} s of the trajectory (quick run)"
+    )
+    rows_732 = ", ".join(f"{a} = {name}" for a, name in THESIS_ROW.items())
+    blocks: list[Any] = [
+        "Each architecture flies the trajectory of Section 7.4 (yaw zero; take-off, then "
+        "straights at 0.05 m/s and semicircles at 0.05π rad/s; reconstructed from the text, "
+        f"which gives no coordinates) over {duration}, with sensor noise and the estimators in "
+        "the loop. RMSE of the true position and yaw against the reference over the whole run, "
+        f"take-off included. Rows of Table 7.32: {rows_732}; it has no fl-static-noint row.",
+        Table("rmse", "Tracking RMSE, ours beside Table 7.32", cols, rows),
+        Table(
+            "actuation-variance",
+            "Variance of the commanded force and moments about a 400-sample moving average "
+            "(the measure of Table 8.4)",
+            var_cols,
+            var_rows,
+        ),
+        Plot(
+            "trajectories",
+            _trajectories_figure(sv.tracks),
+            "Every architecture's flown path and the reference (Figs. 7.27(a), 7.30(a)).",
+            dpi=_DPI,
+        ),
+    ]
+    for a, by_name in figs.items():
+        for name, fig in by_name.items():
+            if name not in _ESTIMATION_FIGURES:
+                blocks.append(
+                    Plot(f"track-{a}-{_slug(name)}", fig, f"{a}: {_CAPTIONS[name]}.", dpi=_DPI)
+                )
+    return Section("tracking", "Trajectory tracking (Section 7.4)", blocks)
+
+
+_RMSE_NOTE = (
+    f"differs from Table 7.32 by more than {_RMSE_REL_TOL:.0%}: the trajectory is reconstructed "
+    "from the text of Section 7.4 (no coordinates printed), and the noise realisation differs"
+)
+
+
+def _computation_section(sv) -> Section:
+    rows = []
+    for a, b in sv.bench.items():
+        rows.append(
+            [
+                a,
+                b["controller_step_s"] * 1e6,
+                b["closed_loop_step_s"] * 1e6,
+                b["single"]["realtime_factor"],
+                b["batch"]["vehicles"],
+                b["batch"]["vehicle_steps_per_s"],
+            ]
+        )
+    bench = sv.plan.bench
+    return Section(
+        "computation",
+        "Computation time (Chapter 8)",
+        [
+            "Controller step: the fastest of five blocks of "
+            f"{sv.plan.controller_steps} calls of controller.step for one vehicle (Python/NumPy, "
+            "one thread). Closed-loop step: one vehicle simulated for "
+            f"{bench['single_s']:g} s (best of three), wall time per 10 ms control step, plant "
+            f"included. Batch: {bench['batch']} vehicles for {bench['batch_s']:g} s. Wall-clock "
+            "times depend on the machine and its load; they are the only numbers of this "
+            "report that differ between runs.",
+            Table(
+                "computation",
+                "Computation time per architecture",
+                [
+                    Column("architecture", "Id"),
+                    Column("controller", "Controller step", "µs", 1),
+                    Column("closed-loop", "Closed-loop step", "µs", 1),
+                    Column("realtime", "Real-time factor", "-", 1),
+                    Column("batch", "Batch size"),
+                    Column("throughput", "Vehicle steps per second", "1/s", 0),
+                ],
+                rows,
+            ),
+        ],
+    )
+
+
+def _differences_section(sv) -> Section:
+    errata = []
+    for a, d in sv.designs.items():
+        for sub, s in d["subsystems"].items():
+            if s["reproduced"] is False:
+                errata.append(f"{a} {sub}: {s['errata'] or 'not reproduced; no known cause.'}")
+    n_step_diff = 0
+    for st in sv.steps.values():
+        for m in st.metrics.values():
+            th = m.thesis or {}
+            ts, tts = m.settling_time_s, th.get("settling_time_s")
+            if ts is not None and tts and abs(ts - tts) > _STEP_REL_TOL * tts:
+                n_step_diff += 1
+    blocks: list[Any] = [
+        "Designs — the eigenvalues that do not reproduce, each with its cause (errata item 7):",
+        *errata,
+        f"Step responses — {n_step_diff} settling times differ from the thesis by more than "
+        f"{_STEP_REL_TOL:.0%}. The thesis does not print its step set-up (errata item 8); ours "
+        "steps the nonlinear closed loop with the actuation chain in the loop.",
+        "Tracking — Section 7.4 describes the trajectory only in words; quadlab's reconstruction "
+        "(docs/sensors-and-trajectory.md) is one path consistent with it, so the RMSE of "
+        "Table 7.32 is compared in magnitude and order, not digit by digit.",
+        "Gravity — g = 9.80665 m/s² (errata item 2); hover thrusts from the mixing of (3.8), not "
+        "the printed (A.4) (errata item 3).",
+    ]
+    return Section("differences", "Differences from the thesis and their causes", blocks)
+
+
+def _run_section(sv, run_info: Mapping) -> Section:
+    plan = sv.plan
+    retried = [u for u, n in run_info["attempts"].items() if n > 1]
+    return Section(
+        "run",
+        "This run",
+        [
+            f"{'Quick' if plan.quick else 'Full'} run, study seed {plan.seed}, "
+            f"{run_info['n_units']} work units on {run_info['executor']}, "
+            f"{run_info['sweep_s']:.1f} s for the units. Each unit's seed is derived from the "
+            "study seed and its id, so every number except the timings is the same on any "
+            "executor. "
+            + (
+                f"Units retried after losing their worker: {', '.join(retried)}."
+                if retried
+                else "No unit was retried."
+            ),
+            "results.json holds every unit's summary, seed, arguments and attempts, and the "
+            "ranking; the files below (in data/) hold the data behind every figure and table. "
+            "Column names carry their units (x_m, phi_rad, T_N, tau_phi_Nm, pwm1_percent, …); a "
+            "simulation's Parquet file carries its provenance (plant, controller, seed, period) "
+            "as JSON in the schema metadata under 'quadlab.sim'.",
+            Table(
+                "files",
+                "Data files",
+                [
+                    Column("file", "File"),
+                    Column("count", "Files"),
+                    Column("contents", "Contents"),
+                ],
+                _file_groups(run_info["data_files"]),
+            ),
+        ],
+    )
+
+
+#: (pattern shown, test on the file name, contents), in display order.
+_FILE_GROUPS = (
+    (
+        "step-<id>-<subsystem>.parquet",
+        lambda n: n.startswith("step-") and n.endswith(".parquet"),
+        "step-response simulation: states, references, commands, PWM",
+    ),
+    (
+        "step-metrics.csv",
+        lambda n: n == "step-metrics.csv",
+        "overshoot (%), settling time (s), criteria met, thesis values",
+    ),
+    ("design-gains.csv", lambda n: n == "design-gains.csv", "Q, R diagonals and K per subsystem"),
+    (
+        "design-eigenvalues.csv",
+        lambda n: n == "design-eigenvalues.csv",
+        "closed-loop eigenvalues, ours and the thesis's",
+    ),
+    (
+        "bode-lqr-cascade.parquet",
+        lambda n: n == "bode-lqr-cascade.parquet",
+        "magnitude (dB) and phase (deg) against ω (rad/s), every response",
+    ),
+    (
+        "bode-summary.csv",
+        lambda n: n == "bode-summary.csv",
+        "static gain (dB), bandwidth (rad/s), peaks (dB at rad/s)",
+    ),
+    (
+        "robustness-<id>.parquet",
+        lambda n: n.startswith("robustness-") and n.endswith(".parquet"),
+        "robustness grid simulation, one vehicle per cell",
+    ),
+    (
+        "robustness-cells.csv",
+        lambda n: n == "robustness-cells.csv",
+        "per cell: scales, behaviour, per-axis overshoot (%), settling (s), error",
+    ),
+    (
+        "track-<id>.parquet",
+        lambda n: (
+            n.startswith("track-")
+            and n.endswith(".parquet")
+            and not n.endswith("-estimates.parquet")
+        ),
+        "tracking simulation: states, references, forces and moments, PWM",
+    ),
+    (
+        "track-<id>-estimates.parquet",
+        lambda n: n.endswith("-estimates.parquet"),
+        "state estimates, estimated and true acceleration (m/s²), jerk (m/s³)",
+    ),
+    (
+        "track-rmse.csv",
+        lambda n: n == "track-rmse.csv",
+        "RMSE (m, deg) and actuation variances (N², N²·m²), ours and the thesis's",
+    ),
+    (
+        "estimation-errors.csv",
+        lambda n: n == "estimation-errors.csv",
+        "velocity (m/s), jerk (m/s³), attitude (deg) estimation errors",
+    ),
+    (
+        "computation.csv",
+        lambda n: n == "computation.csv",
+        "controller and closed-loop step times (s), throughput",
+    ),
+    ("ranking.csv", lambda n: n == "ranking.csv", "criteria, ranks and mean rank"),
+)
+
+
+def _file_groups(paths: Sequence[str]) -> list[list]:
+    names = [p.rsplit("/", 1)[-1] for p in paths]
+    rows, seen = [], set()
+    for shown, match, contents in _FILE_GROUPS:
+        hit = [n for n in names if match(n)]
+        if hit:
+            rows.append([f"data/{shown}", len(hit), contents])
+            seen.update(hit)
+    rows += [[f"data/{n}", 1, "data"] for n in names if n not in seen]
+    return rows
+
+
+# --------------------------------------------------------------------------------------------
+# The report
+# --------------------------------------------------------------------------------------------
+
+
+def _summary(sv, comparison) -> list[str]:
+    plan = sv.plan
+    rows, ranking = comparison["rows"], comparison["ranking"]
+    out = []
+    if plan.quick:
+        out.append(
+            "QUICK RUN — a reduced study for smoke tests: "
+            f"{plan.track_duration_s:g} s of the trajectory, a "
+            f"{len(plan.mass_scales)} × {len(plan.inertia_scales)} robustness grid and a short "
+            "benchmark; the per-architecture detail figures are drawn only for "
+            f"{' and '.join(_label(a) for a in plan.figure_architectures)} (the architectures "
+            "Chapter 8 flew), while every table covers all six. Every number is from this run, "
+            "but tracking RMSE is not comparable with Table 7.32; run without --quick for the "
+            "full study."
+        )
+    best = ranking[0]["architecture"]
+
+    def arg(key, lower=True):
+        vals = {a: r[key] for a, r in rows.items() if math.isfinite(r[key])}
+        return (min if lower else max)(vals, key=vals.get) if vals else None
+
+    t, r, c, p = (
+        arg("position_rmse_m"),
+        arg("robust_fraction", False),
+        arg("actuation_index"),
+        arg("controller_step_s"),
+    )
+    out.append(
+        f"Best overall: {_label(best)} (mean rank {ranking[0]['score']:.2f}). "
+        f"Lowest tracking error: {_label(t)} ({rows[t]['position_rmse_m']:.4f} m position RMSE); "
+        f"most robust: {_label(r)} ({rows[r]['robust_fraction']:.2f} of the grid meets every "
+        f"criterion); smoothest actuation: {_label(c)}; cheapest control law: {_label(p)} "
+        f"({rows[p]['controller_step_s'] * 1e6:.0f} µs per step)."
+    )
+    n_printed = sum(
+        s["reproduced"] is not None for d in sv.designs.values() for s in d["subsystems"].values()
+    )
+    n_ok = sum(bool(s["reproduced"]) for d in sv.designs.values() for s in d["subsystems"].values())
+    out.append(
+        f"Designs: {n_ok} of {n_printed} printed eigenvalue sets reproduce within "
+        f"{EIGENVALUE_TOLERANCE:g}; the others are errata entries, highlighted in amber with "
+        "their cause. Amber cells differ from the thesis (the note says why), red cells fail a "
+        "Chapter 7 criterion, green cells are the best of the six."
+    )
+    return out
+
+
+def build_report(sv, comparison: Mapping, run_info: Mapping) -> Report:
+    """The report of one run (see the module docstring for its structure)."""
+    import matplotlib
+
+    # The study modules draw with pyplot, which keeps every figure until it is closed
+    # (close_figures does, after rendering); a full report holds some 70 at once.
+    with matplotlib.rc_context({"figure.max_open_warning": 0}):
+        return _build_report(sv, comparison, run_info)
+
+
+def _build_report(sv, comparison: Mapping, run_info: Mapping) -> Report:
+    plan = sv.plan
+    figs = track_figures(sv)
+    title = "Linear and nonlinear control of the AR.Drone 2.0 — study report"
+    if plan.quick:
+        title += " (quick run)"
+    return Report(
+        title=title,
+        summary=_summary(sv, comparison),
+        ranking=_ranking_card(comparison),
+        sections=[
+            _comparison_section(sv, comparison),
+            _design_section(sv),
+            _step_section(sv),
+            _bode_section(sv),
+            _robustness_section(sv),
+            _estimation_section(sv, figs),
+            _tracking_section(sv, figs),
+            _computation_section(sv),
+            _differences_section(sv),
+            _run_section(sv, run_info),
+        ],
+        meta={
+            "run": "quick" if plan.quick else "full",
+            "seed": str(plan.seed),
+            "executor": str(run_info["executor"]),
+            "units": str(run_info["n_units"]),
+            "sweep": f"{run_info['sweep_s']:.1f} s",
+            "dt": f"{DEFAULT_DT} s",
+        },
+    )
+
+
+def close_figures(report: Report) -> None:
+    """Release the Matplotlib figures of a rendered report (pyplot keeps a reference to the
+    figures the study modules make)."""
+    import matplotlib.pyplot as plt
+
+    for section in report.sections:
+        for block in section.blocks:
+            if isinstance(block, Plot):
+                plt.close(block.figure)

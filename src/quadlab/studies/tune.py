@@ -1,0 +1,1111 @@
+"""Automatic LQR tuning (issue 5, item 4): Bryson's rule, then a seeded nonlinear-loop search.
+
+The thesis chose Q and R by simulating candidates by hand, starting from Bryson's rule
+(Section 4.1, eqs. 4.16–4.17). :func:`run_tune` does the same automatically for one subsystem of
+one architecture; ``docs/tuning.md`` has the method, the cost and the results.
+
+1. **Bryson's rule** (:func:`bryson_limits`, :func:`bryson_weights`): ``Q = diag(1/x_max²)``,
+   ``R = diag(1/u_max²)`` with the largest desired deviations taken from the step the subsystem
+   must follow and the actuators the vehicle has, all from :class:`VehicleParams`:
+
+   * time scale ``τ = t_s,max / 4``: the Chapter 7 settling limit (:func:`criteria_for`) is four
+     time constants of a first-order response (2 % band);
+   * a state whose k-th derivative of the output it is, ``y⁽ᵏ⁾ = b·x_i`` (read off ``C Aᵏ``), may
+     reach ``x_max = A / (τᵏ |b|)``, A the step amplitude of :data:`~quadlab.studies.step._CASES`;
+     the integrator ``ζ`` of (4.18) may reach ``A·τ`` (the area under a first-order error);
+   * an input that is a physical actuator at hover may use its whole margin to the PWM range
+     (:func:`actuator_margins`): thrust ``u_z`` the collective margin ΔT (N); a moment its
+     margin through the mixing matrix (3.8) (N·m); a feedback-linearized virtual input the same
+     margin divided by m or the inertia (``v = z̈ ≈ ΔT/m``, ``v = φ̈ ≈ Δτ_φ/I_x`` …);
+   * an outer position loop's input, the attitude reference, may reach the inner loop's own
+     verified step (0.1 rad, the roll/pitch case);
+   * the chains of three and four integrators of fl-cascade and fl-dynamic (inputs ``z⁽³⁾``,
+     ``z⁽⁴⁾``) have no actuator limit of their own: ``u_max = A / τʳ``, like a state.
+
+2. **The search** (:func:`run_tune`): an elitist (1+λ) evolution strategy with the
+   success-rule step size (:class:`_Strategy`) in ``log10 Q``. Scaling Q and R together leaves
+   K unchanged, so R stays at Bryson's value and only the n diagonal entries of Q are searched,
+   within :data:`SEARCH_HALF_WIDTH_DECADES` of Bryson's point; every weight is kept to
+   :data:`SIGNIFICANT_DIGITS` significant digits, so the TOML file holds exactly the weights that
+   were evaluated. Generation 0 evaluates Bryson's point and ``population − 1`` children of it;
+   each later generation ``population`` children of the best design so far. Every candidate is
+   designed with ``lqrd`` (errata item 6) and stepped on the **nonlinear** closed loop; the
+   candidates of one work unit (:data:`CANDIDATES_PER_UNIT`) are ONE batched simulation, one
+   vehicle per candidate with per-vehicle gains ``ctrl.K[sub]`` of shape ``(N, n)``.
+
+3. **Ranking** (:func:`judge_step`, :func:`candidate_cost`). A candidate is *feasible* if its step
+   meets the Chapter 7 criteria, tightened by ``margin`` (default :data:`DEFAULT_MARGIN`: settle
+   within 95 % of the limit, overshoot below 95 % of 2 %, …) so that the design found does not sit
+   exactly on a limit; with ``margin=0`` the test is exactly that of
+   :func:`~quadlab.studies.step.run_step_case`. Feasible candidates rank by the cost
+
+   ``J = ½ (E / E_thesis + S / S_thesis)``
+
+   where ``E`` is the **effort**, the RMS over the step of the applied input of the subsystem's
+   channel minus its hover trim (``T − m g`` in N or a moment in N·m, from
+   ``SimResult.u_applied``), and ``S`` the **noise sensitivity**, the H2 norm (python-control) of
+   the discrete linear closed loop from measurement noise on the fed-back states to the
+   subsystem's input (:func:`noise_sensitivity`, noise of :func:`noise_std`). Both are divided by
+   the thesis design's values, so ``J = 1`` for the thesis design. Infeasible candidates rank
+   behind every feasible one, by their constraint violation.
+
+Randomness comes only from ``numpy.random.SeedSequence(seed)``, drawn in the driver in a fixed
+order; the work units are deterministic and their values are assembled by unit id, never by
+completion order, so the result is the same in-process, on a process pool or on a Dask cluster.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+
+from quadlab.analysis.step_metrics import step_metrics
+from quadlab.constants import DEFAULT_DT
+from quadlab.control._common import euler_rates
+from quadlab.control.designs import SUBSYSTEMS, SubsystemSpec, design_architecture
+from quadlab.control.factory import make_controller
+from quadlab.control.lqr import DesignError, lqrd
+from quadlab.model.actuation import hover, thrust_limits
+from quadlab.model.params import VehicleParams, _toml_value
+from quadlab.sensors.defaults import (
+    ACCEL_VARIANCE,
+    GYRO_VARIANCE,
+    MOCAP_ATTITUDE_VARIANCE,
+    MOCAP_POSITION_VARIANCE,
+)
+from quadlab.sim.references import step_reference
+from quadlab.sim.result import SimResult
+from quadlab.sim.simulate import simulate
+from quadlab.studies.criteria import criteria_for
+from quadlab.studies.executor import ExecutionConfig, make_units, run_units
+from quadlab.studies.progress import NullProgress, ProgressSink
+from quadlab.studies.step import _CASES, _OUTPUT, STEP_CASES, StepCase
+
+__all__ = [
+    "DEFAULT_GENERATIONS",
+    "DEFAULT_POPULATION",
+    "DEFAULT_MARGIN",
+    "CANDIDATES_PER_UNIT",
+    "SIGNIFICANT_DIGITS",
+    "BrysonLimits",
+    "CandidateMetrics",
+    "TuneResult",
+    "tunable_subsystems",
+    "actuator_margins",
+    "bryson_limits",
+    "bryson_weights",
+    "noise_std",
+    "noise_sensitivity",
+    "judge_step",
+    "candidate_cost",
+    "evaluate_candidates",
+    "run_tune",
+]
+
+#: Generations of the search run by default (``quadlab tune`` without options).
+DEFAULT_GENERATIONS = 20
+#: Candidates per generation by default.
+DEFAULT_POPULATION = 32
+#: Fraction by which the search tightens every Chapter 7 limit by default.
+DEFAULT_MARGIN = 0.05
+#: Candidates simulated together in one work unit (one batched simulation). Fixed, so the split
+#: never depends on the executor (and each vehicle's trajectory depends only on its own gains).
+CANDIDATES_PER_UNIT = 16
+#: Significant digits kept in every searched weight (what the TOML file prints, exactly).
+SIGNIFICANT_DIGITS = 4
+#: Initial step of the search around Bryson's point, decades of each Q entry.
+INITIAL_STEP_DECADES = 0.5
+#: Smallest step, decades: keeps the search from collapsing onto one point.
+MIN_STEP_DECADES = 0.02
+#: The search stays within this many decades of Bryson's point (keeps every Riccati problem
+#: well conditioned).
+SEARCH_HALF_WIDTH_DECADES = 4.0
+#: Violation of a candidate whose design failed or whose vehicle diverged: behind all others.
+DIVERGED_VIOLATION = 1e3
+
+# The subsystem's channel of [T, τφ, τθ, τψ]: what the effort is measured on.
+_CHANNEL = {
+    "height": 0,
+    "roll": 1,
+    "y": 1,
+    "roll-rate": 1,
+    "pitch": 2,
+    "x": 2,
+    "pitch-rate": 2,
+    "yaw": 3,
+}
+_CHANNEL_UNIT = ("N", "N*m", "N*m", "N*m")
+_TAIL_S = 0.5  # window of the steady-state error, as run_step_case measures it
+_BAND = 0.02  # settling band, fraction of the step (step_metrics' default)
+
+
+# --------------------------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------------------------
+
+
+def tunable_subsystems(architecture: str) -> tuple[str, ...]:
+    """Subsystems of ``architecture`` that have both a design and a step case, in step order.
+
+    (fl-dynamic and fl-cascade also step x and y, but those loops run on the height design, so
+    they are tuned through ``height``.)
+    """
+    if architecture not in SUBSYSTEMS:
+        raise ValueError(f"architecture: unknown {architecture!r}; allowed: {list(SUBSYSTEMS)}")
+    designed = {s.name for s in SUBSYSTEMS[architecture]}
+    return tuple(s for s in STEP_CASES[architecture] if s in designed)
+
+
+def _spec(architecture: str, subsystem: str) -> SubsystemSpec:
+    allowed = tunable_subsystems(architecture)
+    if subsystem not in allowed:
+        raise ValueError(
+            f"subsystem: unknown {subsystem!r} for architecture {architecture!r}; "
+            f"allowed: {list(allowed)}"
+        )
+    return next(s for s in SUBSYSTEMS[architecture] if s.name == subsystem)
+
+
+def _int_at_least(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise TypeError(f"{name} must be an int >= {minimum}, got {type(value).__name__} {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}, got {value}")
+    return int(value)
+
+
+# --------------------------------------------------------------------------------------------
+# Bryson's rule
+# --------------------------------------------------------------------------------------------
+
+
+def actuator_margins(params: VehicleParams) -> np.ndarray:
+    """Largest symmetric deviation of each of ``[T, τφ, τθ, τψ]`` from hover, one at a time.
+
+    At hover the rotors give the thrusts of :func:`~quadlab.model.actuation.hover`; moving
+    channel j alone by Δ moves them by ``Δ · M⁻¹[:, j]`` (inverse of the mixing 3.8). The margin
+    is the largest |Δ| for which, in both directions, every rotor stays within the thrusts its
+    PWM range can produce (:func:`~quadlab.model.actuation.thrust_limits`, eq. A.1).
+
+    Returns
+    -------
+    ndarray, shape (4,)
+        ``[ΔT (N), Δτφ, Δτθ, Δτψ (N·m)]``; for the AR.Drone 2.0 about
+        ``[3.886, 0.433, 0.482, 0.136]``.
+    """
+    f_hover, _ = hover(params)
+    lo, hi = thrust_limits(params)
+    W = params.unmixing_matrix
+    out = np.empty(4)
+    for j in range(4):
+        w = W[:, j]
+        moving = np.abs(w) > 0.0
+        # Rotor i reaches its limit at Δ = (limit − f_i)/w_i; the margin is the nearest one.
+        up = np.where(w > 0, hi - f_hover, lo - f_hover)[moving] / w[moving]
+        down = np.where(w > 0, f_hover - lo, f_hover - hi)[moving] / w[moving]
+        out[j] = min(up.min(), down.min())
+    return out
+
+
+@dataclass(frozen=True)
+class BrysonLimits:
+    """The largest desired deviations behind Bryson's rule (4.16)–(4.17) for one subsystem.
+
+    Attributes
+    ----------
+    states : tuple of str
+        State labels of the (integral-augmented) design model, integrator last.
+    x_max : ndarray (n,)
+        Largest desired value of each state, in its units.
+    x_reason : tuple of str
+        Where each ``x_max`` comes from.
+    input : str
+        Input label of the design model.
+    u_max : float
+        Largest desired input, in its units.
+    u_reason : str
+        Where ``u_max`` comes from.
+    tau_s : float
+        Time scale ``t_s,max / 4``, s.
+    amplitude : float
+        Step amplitude, in the output's units.
+    """
+
+    states: tuple[str, ...]
+    x_max: np.ndarray
+    x_reason: tuple[str, ...]
+    input: str
+    u_max: float
+    u_reason: str
+    tau_s: float
+    amplitude: float
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Eq. (4.16): ``diag(1/x_max²)`` as its diagonal."""
+        return 1.0 / self.x_max**2
+
+    @property
+    def R(self) -> np.ndarray:
+        """Eq. (4.17): ``diag(1/u_max²)`` as its diagonal, shape (1,)."""
+        return np.array([1.0 / self.u_max**2])
+
+    def to_dict(self) -> dict:
+        return {
+            "states": list(self.states),
+            "x_max": self.x_max.tolist(),
+            "x_reason": list(self.x_reason),
+            "input": self.input,
+            "u_max": self.u_max,
+            "u_reason": self.u_reason,
+            "tau_s": self.tau_s,
+            "amplitude": self.amplitude,
+            "Q": self.Q.tolist(),
+            "R": self.R.tolist(),
+        }
+
+
+def _input_limit(label: str, r: int, p: VehicleParams, amp: float, tau: float):
+    """``(u_max, reason)`` for a design model's input ``label`` (chain of ``r`` states)."""
+    dT, dphi, dtheta, dpsi = actuator_margins(p)
+    if label == "u_z":
+        return dT, "collective thrust margin to the PWM range (N)"
+    torque = {"tau_phi": (dphi, "roll"), "tau_theta": (dtheta, "pitch"), "tau_psi": (dpsi, "yaw")}
+    if label in torque:
+        v, axis = torque[label]
+        return v, f"{axis} moment margin to the PWM range via the mixing (3.8) (N·m)"
+    if label in ("theta", "phi"):
+        inner = _CASES["pitch" if label == "theta" else "roll"].amplitude
+        return inner, "the inner loop's verified step (Chapter 7 attitude case) (rad)"
+    virtual = {
+        "v_phi": (dphi, p.Ix),
+        "v_dphi": (dphi, p.Ix),
+        "v_theta": (dtheta, p.Iy),
+        "v_dtheta": (dtheta, p.Iy),
+        "v_psi": (dpsi, p.Iz),
+    }
+    if label in virtual:
+        v, inertia = virtual[label]
+        return v / inertia, "moment margin / inertia: the angular acceleration it gives (rad/s²)"
+    if label == "v_z" and r == 2:
+        return dT / p.m, "thrust margin / m: the vertical acceleration it gives (m/s²)"
+    if label == "v_z":
+        return amp / tau**r, f"A/τ^{r}: chain of {r} integrators, no actuator limit of its own"
+    raise ValueError(f"no Bryson input limit for input {label!r}")
+
+
+def bryson_limits(
+    architecture: str,
+    subsystem: str,
+    params: VehicleParams | None = None,
+) -> BrysonLimits:
+    """The x_max and u_max of Bryson's rule for one subsystem (see the module docstring).
+
+    Parameters
+    ----------
+    architecture : str
+        One of :data:`~quadlab.control.designs.SUBSYSTEMS`.
+    subsystem : str
+        One of :func:`tunable_subsystems` ``(architecture)``.
+    params : VehicleParams, optional
+        The nominal vehicle (default AR.Drone 2.0): mass, inertias, mixing and PWM curves.
+
+    Returns
+    -------
+    BrysonLimits
+    """
+    spec = _spec(architecture, subsystem)
+    p = VehicleParams.ardrone2() if params is None else params
+    case = _CASES[subsystem]
+    amp = abs(case.amplitude)
+    tau = criteria_for(subsystem).settling_time_s / 4.0
+    base = spec.model(p)
+    A, C = np.asarray(base.A), np.asarray(base.C)
+    n = A.shape[0]
+    x_max = np.full(n, np.nan)
+    reason = [""] * n
+    row = C[0].copy()
+    for k in range(n):
+        for i in np.nonzero((np.abs(row) > 0.0) & np.isnan(x_max))[0]:
+            x_max[i] = amp / (tau**k * abs(row[i]))
+            what = "output" if k == 0 else f"y^({k}) = {row[i]:.6g}·x"
+            reason[i] = f"{what}: A/τ^{k}" + (f"/|{row[i]:.6g}|" if abs(row[i]) != 1.0 else "")
+        row = row @ A
+    if np.isnan(x_max).any():
+        raise ValueError(f"{architecture}/{subsystem}: the model is not an output chain")
+    states = list(base.state_labels)
+    if spec.integral:
+        states.append(f"int_{base.output_labels[0]}")
+        x_max = np.append(x_max, amp * tau)
+        reason.append("integrator (4.18): A·τ")
+    u_max, u_reason = _input_limit(base.input_labels[0], n, p, amp, tau)
+    return BrysonLimits(
+        states=tuple(states),
+        x_max=x_max,
+        x_reason=tuple(reason),
+        input=base.input_labels[0],
+        u_max=float(u_max),
+        u_reason=u_reason,
+        tau_s=tau,
+        amplitude=amp,
+    )
+
+
+def bryson_weights(
+    architecture: str, subsystem: str, params: VehicleParams | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bryson's rule (4.16)–(4.17): ``(Q_diag, R_diag)`` from :func:`bryson_limits`.
+
+    Returns
+    -------
+    Q_diag : ndarray (n,)
+        ``1/x_max²`` of every state of the design model, integrator last.
+    R_diag : ndarray (1,)
+        ``1/u_max²``.
+    """
+    lim = bryson_limits(architecture, subsystem, params)
+    return lim.Q, lim.R
+
+
+# --------------------------------------------------------------------------------------------
+# Noise sensitivity
+# --------------------------------------------------------------------------------------------
+
+
+def noise_std(labels: Sequence[str], dt: float = DEFAULT_DT) -> np.ndarray:
+    """Standard deviation of the measurement noise on each fed-back state, per control sample.
+
+    From the thesis's measured sensor noise (Tables 7.27–7.29, :mod:`quadlab.sensors.defaults`):
+    positions from motion capture, angles from the mocap attitude (1 mrad, chosen there),
+    angle rates from the gyroscope, vertical acceleration from the accelerometer. A state no
+    sensor measures is taken as the backward difference of the one below it at the control
+    period, ``σ_v = √2 σ / dt`` (velocities from positions, jerk from acceleration).
+
+    Parameters
+    ----------
+    labels : sequence of str
+        State labels of a subsystem model (:mod:`quadlab.linear`), without the integrator.
+    dt : float
+        Control period, s.
+
+    Returns
+    -------
+    ndarray (n,)
+        In the units of each state.
+    """
+    sp = np.sqrt(MOCAP_POSITION_VARIANCE)
+    sa = np.sqrt(MOCAP_ATTITUDE_VARIANCE)
+    sg = np.sqrt(GYRO_VARIANCE)
+    sacc = np.sqrt(ACCEL_VARIANCE)
+    diff = math.sqrt(2.0) / dt
+    table = {
+        "x_b": sp[0],
+        "u_b": diff * sp[0],
+        "y_b": sp[1],
+        "v_b": diff * sp[1],
+        "z": sp[2],
+        "vz": diff * sp[2],
+        "d1_z": diff * sp[2],
+        "d2_z": sacc[2],
+        "d3_z": diff * sacc[2],
+        "phi": sa[0],
+        "theta": sa[1],
+        "psi": sa[2],
+        "dphi": sg[0],
+        "d1_phi": sg[0],
+        "dtheta": sg[1],
+        "d1_theta": sg[1],
+        "dpsi": sg[2],
+        "d1_psi": sg[2],
+    }
+    unknown = [s for s in labels if s not in table]
+    if unknown:
+        raise ValueError(f"no measurement-noise level for state(s) {unknown}; known: {list(table)}")
+    return np.array([float(table[s]) for s in labels])
+
+
+def _closed_loop(base: control.StateSpace, K, integral: bool, dt: float):
+    """``(A, B, C, D)`` of one subsystem's sampled loop from state-measurement noise to its input.
+
+    The plant is sampled with zero-order hold at ``dt``; the control law is the one the
+    controllers run, ``u_k = −K_x x̃_k − K_ζ ζ_k`` with ``x̃ = x + n`` and the backward
+    integrator ``ζ_k = ζ_{k−1} − dt C x̃_k`` of (4.18) (reference zero;
+    :class:`~quadlab.control._common.IntegratorBank`). Loop state ``[x_k; ζ_{k−1}]``, input
+    ``n_k``, output ``u_k``. Without integral action ``u_k = −K x̃_k``.
+    """
+    d = control.c2d(base, dt, method="zoh")
+    Ad, Bd, C = np.asarray(d.A), np.asarray(d.B), np.asarray(d.C)
+    K = np.atleast_2d(np.asarray(K, dtype=float))
+    n = Ad.shape[0]
+    if not integral:
+        return Ad - Bd @ K, -Bd @ K, -K, -K
+    Kx, Kz = K[:, :n], K[:, n:]
+    G = -Kx + dt * Kz @ C  # u_k = G x̃_k − K_ζ ζ_{k−1}
+    A_cl = np.block([[Ad + Bd @ G, -Bd @ Kz], [-dt * C, np.eye(1)]])
+    B_cl = np.vstack([Bd @ G, -dt * C])
+    return A_cl, B_cl, np.hstack([G, -Kz]), G
+
+
+def noise_sensitivity(
+    base: control.StateSpace,
+    K,
+    sigma,
+    *,
+    integral: bool = True,
+    dt: float = DEFAULT_DT,
+) -> float:
+    """H2 norm of the discrete closed loop from measurement noise to the subsystem's input.
+
+    With white noise of standard deviation ``sigma[i]`` on each fed-back state (and none on the
+    integrator, which lives in the controller), this is the RMS of the input ``u`` it causes in
+    steady state, in the input's units (:func:`_closed_loop` gives the loop; python-control's
+    ``norm(sys, p=2)`` the norm). ``inf`` if the sampled loop is unstable.
+
+    Parameters
+    ----------
+    base : control.StateSpace
+        The continuous subsystem model without integrator (:mod:`quadlab.linear`).
+    K : array_like (1, n) or (1, n + 1)
+        Gain of ``u = −K x̄`` (4.23), integrator last if ``integral``.
+    sigma : array_like (n,)
+        Noise standard deviation per state and sample (:func:`noise_std`).
+    integral : bool
+        Whether ``K`` carries the integrator gain.
+    dt : float
+        Control period, s.
+    """
+    A_cl, B_cl, C_cl, D_cl = _closed_loop(base, K, integral, dt)
+    if np.max(np.abs(np.linalg.eigvals(A_cl))) >= 1.0:
+        return math.inf
+    S = np.diag(np.asarray(sigma, dtype=float))
+    sys = control.ss(A_cl, B_cl @ S, C_cl, D_cl @ S, dt)
+    return float(control.norm(sys, p=2))
+
+
+# --------------------------------------------------------------------------------------------
+# Judging a step
+# --------------------------------------------------------------------------------------------
+
+
+def judge_step(
+    subsystem: str,
+    overshoot_percent: float | None,
+    settling_time_s: float | None,
+    steady_state_error: float | None,
+    final_error_fraction: float | None,
+    diverged: bool,
+    margin: float = 0.0,
+) -> tuple[bool, float]:
+    """Whether a step meets the Chapter 7 criteria tightened by ``margin``, and by how much not.
+
+    Each limit of :func:`~quadlab.studies.criteria.criteria_for` is multiplied by
+    ``1 − margin``; the comparisons are those of :func:`~quadlab.studies.step.run_step_case`
+    (settling and overshoot strictly below, |steady-state error| at most its limit, no
+    divergence), so ``margin=0`` reproduces its ``meets_criteria``.
+
+    The violation is the sum of the relative excesses ``max(0, value/limit − 1)`` of the
+    settling time, the overshoot and the |steady-state error|. A response that never settles
+    within the run counts ``t_run/t_s,limit − 1`` plus its final distance from the target in 2 %
+    bands; a diverged vehicle (or a failed design) counts :data:`DIVERGED_VIOLATION`.
+
+    Parameters
+    ----------
+    subsystem : str
+        Name for :func:`~quadlab.studies.criteria.criteria_for` and the step case.
+    overshoot_percent : float or None
+        %, of the step amplitude (None only for a failed design).
+    settling_time_s : float or None
+        2 % settling time, s; ``None`` if never settled.
+    steady_state_error : float or None
+        Mean error over the last 0.5 s of the run, units of the output.
+    final_error_fraction : float or None
+        ``|target − y(end)| / |amplitude|``.
+    diverged : bool
+    margin : float
+        Fraction in ``[0, 1)`` by which every limit is tightened.
+
+    Returns
+    -------
+    feasible : bool
+    violation : float
+        ``>= 0``; 0 for every feasible step.
+    """
+    if diverged or overshoot_percent is None:
+        return False, DIVERGED_VIOLATION
+    crit = criteria_for(subsystem)
+    case = _CASES[subsystem]
+    keep = 1.0 - margin
+    ts_lim = keep * crit.settling_time_s
+    os_lim = keep * crit.overshoot_percent
+    sse_lim = keep * crit.steady_state_fraction * abs(case.amplitude)
+    feasible = (
+        settling_time_s is not None
+        and settling_time_s < ts_lim
+        and overshoot_percent < os_lim
+        and abs(steady_state_error) <= sse_lim
+    )
+    if settling_time_s is None:
+        v = case.duration_s / ts_lim - 1.0 + final_error_fraction / _BAND
+    else:
+        v = max(0.0, settling_time_s / ts_lim - 1.0)
+    v += max(0.0, overshoot_percent / os_lim - 1.0)
+    v += max(0.0, abs(steady_state_error) / sse_lim - 1.0)
+    return bool(feasible), 0.0 if feasible else float(v)
+
+
+def candidate_cost(values: Mapping, thesis: Mapping) -> float:
+    """``J = ½ (E/E_thesis + S/S_thesis)``: effort and noise sensitivity relative to the thesis.
+
+    ``values`` and ``thesis`` are :func:`evaluate_candidates` records; ``inf`` if either
+    quantity of ``values`` is not finite (failed design, unstable sampled loop).
+    """
+    e, s = values["effort"], values["noise_sensitivity"]
+    if not (math.isfinite(e) and math.isfinite(s)):
+        return math.inf
+    return 0.5 * (e / thesis["effort"] + s / thesis["noise_sensitivity"])
+
+
+# --------------------------------------------------------------------------------------------
+# Evaluating candidates on the nonlinear loop (the work-unit function)
+# --------------------------------------------------------------------------------------------
+
+
+def _set_up_step(ctrl, case: StepCase) -> np.ndarray:
+    # As run_step_case: a reference step, or an inner-loop override of the outer loop.
+    target = np.zeros(4)
+    kind, key = case.channel
+    if kind == "ref":
+        target[key] = case.amplitude
+    else:
+        ctrl.inner_override = {key: case.amplitude}
+    return target
+
+
+def _step_outputs(result: SimResult, case: StepCase) -> np.ndarray:
+    """The stepped output of every vehicle, (N, K): ``step._output_signal`` for a batch."""
+    if case.subsystem in _OUTPUT:
+        return result.states[:, :, _OUTPUT[case.subsystem]]
+    N, K, _ = result.states.shape
+    rates = euler_rates(np.ascontiguousarray(result.states).reshape(N * K, 12)).reshape(N, K, 3)
+    return rates[:, :, 0 if case.subsystem == "roll-rate" else 1]
+
+
+def _failed(reason: str) -> dict:
+    return {
+        "designed": False,
+        "error": reason,
+        "K": None,
+        "eigenvalues": None,
+        "overshoot_percent": None,
+        "settling_time_s": None,
+        "steady_state_error": None,
+        "final_error_fraction": None,
+        "effort": math.inf,
+        "effort_peak": math.inf,
+        "noise_sensitivity": math.inf,
+        "diverged": True,
+        "saturated_fraction": None,
+        "fl_fallback": None,
+        "meets_criteria": False,
+    }
+
+
+def evaluate_candidates(
+    *,
+    seed: int,
+    architecture: str,
+    subsystem: str,
+    params: VehicleParams,
+    Q: Sequence[Sequence[float]],
+    R: Sequence[Sequence[float]],
+    dt: float = DEFAULT_DT,
+) -> list[dict]:
+    """Design and step every candidate on the nonlinear loop, all in ONE batched simulation.
+
+    The work-unit function of :func:`run_tune`, called as ``fn(seed=..., **kwargs)``; it is
+    deterministic (nothing here is random, the seed is unused). Candidate i is vehicle i: the
+    controller of ``architecture`` is built for the nominal ``params`` and its gain of
+    ``subsystem`` replaced by the ``(N, n)`` stack of the candidates' ``lqrd`` gains (the other
+    subsystems keep the thesis design). The step is that of
+    :data:`~quadlab.studies.step._CASES`, true state fed back, as
+    :func:`~quadlab.studies.step.run_step_case` runs and measures it.
+
+    Parameters
+    ----------
+    seed : int
+        Unit seed (unused).
+    architecture, subsystem : str
+    params : VehicleParams
+        Nominal vehicle, and the plant.
+    Q, R : sequences of diagonals
+        One Q diagonal (n,) and one R diagonal (1,) per candidate.
+    dt : float
+        Control period, s.
+
+    Returns
+    -------
+    list of dict, one per candidate
+        ``K`` (1, n); discrete closed-loop ``eigenvalues`` of the design ([re, im] pairs);
+        ``overshoot_percent`` (%); ``settling_time_s`` (s, None if never settled);
+        ``steady_state_error`` (mean over the last 0.5 s, output units);
+        ``final_error_fraction``; ``effort`` (RMS over the run of the applied channel input
+        minus hover trim, N or N·m) and ``effort_peak`` (its largest |value|);
+        ``noise_sensitivity`` (:func:`noise_sensitivity`); ``diverged``;
+        ``saturated_fraction`` (of samples with a rotor saturated); ``fl_fallback``;
+        ``meets_criteria`` (Chapter 7, :func:`judge_step` with ``margin=0``). A candidate whose
+        design fails has ``designed`` False and the reason in ``error``.
+    """
+    del seed
+    spec = _spec(architecture, subsystem)
+    if len(Q) != len(R):
+        raise ValueError(f"Q and R must list the same candidates, got {len(Q)} and {len(R)}")
+    case = _CASES[subsystem]
+    nominal = design_architecture(architecture, params, dt)[subsystem]
+    base = spec.model(params)
+    sigma = noise_std(base.state_labels, dt)
+
+    out: list[dict] = [{}] * len(Q)
+    designs = []
+    for i, (q, r) in enumerate(zip(Q, R, strict=True)):
+        try:
+            K, _, E = lqrd(nominal.sys.A, nominal.sys.B, np.diag(q), np.diag(r), dt)
+        except DesignError as exc:
+            out[i] = _failed(str(exc))
+            continue
+        # Ordered as design_architecture orders them.
+        E = np.asarray(sorted(E, key=lambda z: (round(z.real, 12), z.imag)), dtype=complex)
+        designs.append((i, K, E))
+    if not designs:
+        return out
+
+    ctrl = make_controller(architecture, params, dt)
+    ctrl.K[subsystem] = np.stack([K[0] for _, K, _ in designs])
+    target = _set_up_step(ctrl, case)
+    n = len(designs)
+    res = simulate(ctrl, params, step_reference(target), case.duration_s, x0=np.zeros((n, 12)))
+    y = _step_outputs(res, case)
+    info = step_metrics(res.time, y, case.amplitude, initial=0.0)
+    tail = res.time >= res.time[-1] - _TAIL_S
+    sse = np.mean(case.amplitude - y[:, tail], axis=1)
+    j = _CHANNEL[subsystem]
+    du = res.u_applied[:, :, j] - (params.m * params.g if j == 0 else 0.0)
+    effort = np.sqrt(np.mean(du**2, axis=1))
+    peak = np.max(np.abs(du), axis=1)
+    flags = res.controller_flags.get("fl_fallback")
+    for v, (i, K, E) in enumerate(designs):
+        ts = float(info.settling_time_s[v])
+        ts = ts if math.isfinite(ts) else None
+        record = {
+            "designed": True,
+            "error": None,
+            "K": K.tolist(),
+            "eigenvalues": [[float(z.real), float(z.imag)] for z in E],
+            "overshoot_percent": float(info.overshoot_percent[v]),
+            "settling_time_s": ts,
+            "steady_state_error": float(sse[v]),
+            "final_error_fraction": float(abs(case.amplitude - y[v, -1]) / abs(case.amplitude)),
+            "effort": float(effort[v]),
+            "effort_peak": float(peak[v]),
+            "noise_sensitivity": noise_sensitivity(base, K, sigma, integral=spec.integral, dt=dt),
+            "diverged": bool(res.diverged[v]),
+            "saturated_fraction": float(res.saturated[v].any(axis=-1).mean()),
+            "fl_fallback": bool(flags is not None and np.any(flags[v])),
+        }
+        record["meets_criteria"] = _judge(subsystem, record, 0.0)[0]
+        out[i] = record
+    return out
+
+
+def _judge(subsystem: str, v: Mapping, margin: float) -> tuple[bool, float]:
+    return judge_step(
+        subsystem,
+        v["overshoot_percent"],
+        v["settling_time_s"],
+        v["steady_state_error"],
+        v["final_error_fraction"],
+        v["diverged"],
+        margin,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CandidateMetrics:
+    """One evaluated design: its weights, and its step on the nonlinear loop.
+
+    Attributes
+    ----------
+    Q, R : tuple of float
+        Diagonals of the weights (4.4), integrator last in Q.
+    values : mapping
+        The :func:`evaluate_candidates` record (K, eigenvalues, metrics).
+    cost : float
+        :func:`candidate_cost` (1 for the thesis design).
+    feasible : bool
+        Meets the criteria tightened by the search's margin.
+    violation : float
+        :func:`judge_step`'s violation with that margin (0 if feasible).
+    order : int
+        Evaluation order within the search (breaks ties, so the ranking is total).
+    """
+
+    Q: tuple[float, ...]
+    R: tuple[float, ...]
+    values: Mapping
+    cost: float
+    feasible: bool
+    violation: float
+    order: int = 0
+
+    @property
+    def meets_criteria(self) -> bool:
+        """Meets the Chapter 7 criteria themselves (no margin)."""
+        return bool(self.values["meets_criteria"])
+
+    @property
+    def rank_key(self) -> tuple[int, float, int]:
+        """Feasible first by cost, then infeasible by violation; ties by evaluation order."""
+        return (0, self.cost, self.order) if self.feasible else (1, self.violation, self.order)
+
+    def to_dict(self) -> dict:
+        v = self.values
+        return {
+            "Q": list(self.Q),
+            "R": list(self.R),
+            "K": v["K"],
+            "eigenvalues": v["eigenvalues"],
+            "overshoot_percent": v["overshoot_percent"],
+            "settling_time_s": v["settling_time_s"],
+            "steady_state_error": v["steady_state_error"],
+            "effort": v["effort"],
+            "effort_peak": v["effort_peak"],
+            "noise_sensitivity": v["noise_sensitivity"],
+            "cost": self.cost,
+            "meets_criteria": self.meets_criteria,
+            "feasible_with_margin": self.feasible,
+            "violation": self.violation,
+            "diverged": v["diverged"],
+            "saturated_fraction": v["saturated_fraction"],
+            "fl_fallback": v["fl_fallback"],
+        }
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """What :func:`run_tune` found, beside Bryson's starting point and the thesis's design.
+
+    ``best``, ``thesis`` and ``bryson`` are evaluated by the same batched code on the same
+    nonlinear loop. ``history`` has one entry per generation.
+    """
+
+    architecture: str
+    subsystem: str
+    seed: int
+    generations: int
+    population: int
+    margin: float
+    evaluations: int
+    best: CandidateMetrics
+    thesis: CandidateMetrics
+    bryson: CandidateMetrics
+    limits: BrysonLimits
+    effort_unit: str
+    noise_unit: str
+    vehicle: str
+    dt: float
+    history: tuple[dict, ...] = field(repr=False)
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready Python (``None`` for a settling time never reached)."""
+        return {
+            "architecture": self.architecture,
+            "subsystem": self.subsystem,
+            "seed": self.seed,
+            "generations": self.generations,
+            "population": self.population,
+            "margin": self.margin,
+            "evaluations": self.evaluations,
+            "vehicle": self.vehicle,
+            "dt": self.dt,
+            "states": list(self.limits.states),
+            "units": {
+                "effort": f"{self.effort_unit} (RMS of the applied input minus hover trim)",
+                "noise_sensitivity": f"{self.noise_unit} (RMS per the measurement noise)",
+                "overshoot_percent": "%",
+                "settling_time_s": "s",
+                "steady_state_error": "output units",
+                "cost": "1 = thesis design",
+            },
+            "tuned": self.best.to_dict(),
+            "thesis": self.thesis.to_dict(),
+            "bryson": {**self.bryson.to_dict(), "limits": self.limits.to_dict()},
+            "history": [dict(h) for h in self.history],
+        }
+
+    def to_toml(self) -> str:
+        """A ``[design.ARCH.SUB]`` table that ``quadlab design --config FILE`` accepts."""
+        b = self.best
+        ts = b.values["settling_time_s"]
+        status = "meets" if b.meets_criteria else "does NOT meet"
+        lines = [
+            f"# quadlab tune --architecture {self.architecture} --subsystem {self.subsystem} "
+            f"--seed {self.seed}  ({self.generations} generations x {self.population})",
+            f"# {self.vehicle}, dt = {self.dt:g} s; Q over {list(self.limits.states)}",
+            f"# {status} the Chapter 7 criteria: overshoot {b.values['overshoot_percent']:.2f} %, "
+            f"settling {'never' if ts is None else f'{ts:.2f} s'}; "
+            f"cost {b.cost:.3f} (thesis design = 1)",
+            f"[design.{self.architecture}.{self.subsystem}]",
+            f"Q = {_toml_value(list(b.Q))}",
+            f"R = {_toml_value(list(b.R))}",
+        ]
+        return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------------
+# The search
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Strategy:
+    """State of the elitist (1+λ) evolution strategy, with the success rule for its step.
+
+    The parent is the best candidate evaluated so far, so the best design is never lost; each
+    generation samples children ``parent + step · N(0, I)`` in ``log10 Q``. The step follows the
+    smoothed success rule of the (1+λ)-CMA-ES (Igel, Hansen and Roth, Evolutionary Computation
+    15(1), 2007): with ``p_s`` the fraction of children better than the parent,
+    ``p̄ ← (1 − c_p) p̄ + c_p p_s`` and ``step ← step · exp((p̄ − p_t) / (d (1 − p_t)))``, where
+    ``p_t = 1/(5 + √λ/2)``, ``c_p = p_t λ/(2 + p_t λ)`` and ``d = 1 + n/(2λ)``. The step grows
+    while children keep improving (a ridge: every gain can still be lowered) and shrinks near an
+    optimum; it never falls below :data:`MIN_STEP_DECADES`.
+    """
+
+    parent: np.ndarray
+    step: float
+    success: float
+
+    @staticmethod
+    def constants(n: int, population: int) -> tuple[float, float, float]:
+        p_t = 1.0 / (5.0 + math.sqrt(population) / 2.0)
+        return p_t, p_t * population / (2.0 + p_t * population), 1.0 + n / (2.0 * population)
+
+    @classmethod
+    def start(cls, parent: np.ndarray, population: int) -> _Strategy:
+        return cls(parent, INITIAL_STEP_DECADES, cls.constants(parent.size, population)[0])
+
+    def tell(self, parent: np.ndarray, success_fraction: float, population: int) -> _Strategy:
+        """Next state: the best design so far as parent, and this generation's success rate."""
+        p_t, c_p, d = self.constants(self.parent.size, population)
+        success = (1.0 - c_p) * self.success + c_p * success_fraction
+        step = self.step * math.exp((success - p_t) / (d * (1.0 - p_t)))
+        return _Strategy(parent, max(step, MIN_STEP_DECADES), success)
+
+
+class _SpanningProgress:
+    """Forwards the unit events of several ``run_units`` calls to one sink, started once."""
+
+    def __init__(self, sink: ProgressSink, total: int) -> None:
+        self.sink = sink
+        sink.start(total)
+
+    def start(self, total: int) -> None:
+        pass
+
+    def advance(self, unit_id: str, ok: bool) -> None:
+        self.sink.advance(unit_id, ok)
+
+    def retry(self, unit_id: str, reason: str) -> None:
+        self.sink.retry(unit_id, reason)
+
+    def stop(self) -> None:
+        pass
+
+
+def _snap(log_q: np.ndarray) -> np.ndarray:
+    """``10**log_q`` to :data:`SIGNIFICANT_DIGITS` significant digits (exact in TOML)."""
+    return np.array([float(f"{10.0**v:.{SIGNIFICANT_DIGITS}g}") for v in log_q])
+
+
+def _input_unit(label: str, r: int) -> str:
+    """Unit of a design model's input (what the noise sensitivity is an RMS of)."""
+    if label == "u_z":
+        return "N"
+    if label.startswith("tau_"):
+        return "N*m"
+    if label in ("theta", "phi"):
+        return "rad"
+    if label == "v_z":
+        return f"m/s^{r}"
+    return "rad/s^2"  # v_phi, v_theta, v_psi, v_dphi, v_dtheta: angular accelerations
+
+
+def run_tune(
+    architecture: str,
+    subsystem: str,
+    params: VehicleParams | None = None,
+    *,
+    seed: int = 0,
+    generations: int = DEFAULT_GENERATIONS,
+    population: int = DEFAULT_POPULATION,
+    margin: float = DEFAULT_MARGIN,
+    config: ExecutionConfig | None = None,
+    progress: ProgressSink | None = None,
+) -> TuneResult:
+    """Search Q from Bryson's rule for the cheapest design that meets Chapter 7 (module doc).
+
+    Parameters
+    ----------
+    architecture : str
+        One of :data:`~quadlab.control.designs.SUBSYSTEMS`.
+    subsystem : str
+        One of :func:`tunable_subsystems` ``(architecture)``.
+    params : VehicleParams, optional
+        Nominal vehicle and plant (default AR.Drone 2.0).
+    seed : int
+        Root of every random draw, ``>= 0``: same seed, same result, on any executor.
+    generations : int
+        Generations of the search, ``>= 1``.
+    population : int
+        Candidates per generation, ``>= 2`` (generation 0: Bryson's point and its children).
+    margin : float
+        Fraction in ``[0, 0.5]`` by which the search tightens every Chapter 7 limit
+        (:func:`judge_step`); the result also says whether the untightened criteria are met.
+    config : ExecutionConfig, optional
+        Where the work units run; default in this process. Each generation is
+        ``ceil(population / CANDIDATES_PER_UNIT)`` units, one batched simulation each; the
+        thesis design is one more unit beside generation 0.
+    progress : ProgressSink, optional
+        One bar over every unit of every generation.
+
+    Returns
+    -------
+    TuneResult
+        The best candidate (feasible ones by cost, else the least violating), the thesis design
+        and Bryson's point, evaluated the same way; ``evaluations`` = ``generations ×
+        population`` candidates (the thesis design not counted).
+
+    Raises
+    ------
+    ValueError, TypeError
+        Unknown architecture or subsystem, or a bad ``seed``, ``generations``, ``population``
+        or ``margin``: the message names the argument and what is allowed.
+    quadlab.studies.executor.SweepIncomplete
+        If a work unit failed.
+    """
+    spec = _spec(architecture, subsystem)
+    seed = _int_at_least("seed", seed, 0)
+    generations = _int_at_least("generations", generations, 1)
+    population = _int_at_least("population", population, 2)
+    if isinstance(margin, bool) or not isinstance(margin, int | float) or not 0 <= margin <= 0.5:
+        raise ValueError(f"margin must be a number in [0, 0.5], got {margin!r}")
+    margin = float(margin)
+    params = VehicleParams.ardrone2() if params is None else params
+    config = config if config is not None else ExecutionConfig(workers=1)
+    dt = DEFAULT_DT
+
+    limits = bryson_limits(architecture, subsystem, params)
+    R_b = [float(f"{v:.{SIGNIFICANT_DIGITS}g}") for v in limits.R]
+    start = np.log10(_snap(np.log10(limits.Q)))
+    lo, hi = start - SEARCH_HALF_WIDTH_DECADES, start + SEARCH_HALF_WIDTH_DECADES
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    chunks = [
+        range(i, min(i + CANDIDATES_PER_UNIT, population))
+        for i in range(0, population, CANDIDATES_PER_UNIT)
+    ]
+    sink = progress if progress is not None else NullProgress()
+    spanning = _SpanningProgress(sink, 1 + generations * len(chunks))
+    common = {"architecture": architecture, "subsystem": subsystem, "params": params, "dt": dt}
+
+    def judged(Q, R, v, thesis, order) -> CandidateMetrics:
+        feasible, violation = _judge(subsystem, v, margin)
+        return CandidateMetrics(
+            tuple(float(x) for x in Q),
+            tuple(float(x) for x in R),
+            v,
+            candidate_cost(v, thesis),
+            feasible,
+            violation,
+            order,
+        )
+
+    es = _Strategy.start(start, population)
+    archive: list[CandidateMetrics] = []
+    thesis_values: dict = {}
+    history = []
+    try:
+        for g in range(generations):
+            # Generation 0 evaluates Bryson's point itself, then its children.
+            n_children = population - 1 if g == 0 else population
+            draws = rng.standard_normal((n_children, es.parent.size))
+            logs = np.clip(es.parent + es.step * draws, lo, hi)
+            if g == 0:
+                logs = np.vstack([es.parent, logs])
+            Qs = [_snap(row) for row in logs]
+            kwargs = {
+                f"gen{g:03d}-part{c}": {
+                    **common,
+                    "Q": [Qs[i].tolist() for i in rows],
+                    "R": [R_b] * len(rows),
+                }
+                for c, rows in enumerate(chunks)
+            }
+            if g == 0:
+                kwargs["thesis"] = {**common, "Q": [list(spec.Q)], "R": [list(spec.R)]}
+            units = make_units(evaluate_candidates, kwargs, study_seed=seed)
+            values = run_units(units, config, progress=spanning).require_complete()
+            if g == 0:
+                thesis_values = values["thesis"][0]
+            vals = [v for c in range(len(chunks)) for v in values[f"gen{g:03d}-part{c}"]]
+            parent = min(archive, key=lambda c: c.rank_key) if archive else None
+            new = [
+                judged(Q, R_b, v, thesis_values, len(archive) + i)
+                for i, (Q, v) in enumerate(zip(Qs, vals, strict=True))
+            ]
+            archive.extend(new)
+            children = new[1:] if g == 0 else new
+            ref = new[0] if g == 0 else parent
+            improved = sum(c.rank_key[:2] < ref.rank_key[:2] for c in children)
+            best = min(archive, key=lambda c: c.rank_key)
+            es = es.tell(np.log10(np.array(best.Q)), improved / len(children), population)
+            history.append(
+                {
+                    "generation": g,
+                    "feasible": sum(c.feasible for c in new),
+                    "improved": improved,
+                    "best_feasible": best.feasible,
+                    "best_cost": best.cost,
+                    "best_violation": best.violation,
+                    "step_decades": es.step,
+                }
+            )
+    finally:
+        sink.stop()
+
+    best = min(archive, key=lambda c: c.rank_key)
+    base = spec.model(params)
+    return TuneResult(
+        architecture=architecture,
+        subsystem=subsystem,
+        seed=seed,
+        generations=generations,
+        population=population,
+        margin=margin,
+        evaluations=len(archive),
+        best=best,
+        thesis=judged(spec.Q, spec.R, thesis_values, thesis_values, -1),
+        bryson=archive[0],
+        limits=limits,
+        effort_unit=_CHANNEL_UNIT[_CHANNEL[subsystem]],
+        noise_unit=_input_unit(base.input_labels[0], base.nstates),
+        vehicle=params.name,
+        dt=dt,
+        history=tuple(history),
+    )

@@ -1,0 +1,354 @@
+"""``quadlab study``: the Bode plots of Fig. 7.7, the orchestration, and executor independence."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from quadlab.constants import ARCHITECTURES as ARCHS
+from quadlab.constants import DEFAULT_DT
+from quadlab.control.base import StateEstimate
+from quadlab.control.designs import design_all
+from quadlab.control.factory import make_controller
+from quadlab.linear import height, x_inertial
+from quadlab.model.params import VehicleParams
+from quadlab.sim.result import SimResult
+from quadlab.studies.bode import integral_loop_controller, outer_loop, run_bode
+from quadlab.studies.executor import (
+    PARTIAL_RESULTS_NAME,
+    ExecutionConfig,
+    SweepIncomplete,
+    WorkUnit,
+    run_units,
+    to_jsonable,
+    unit_seed,
+)
+from quadlab.studies.study import (
+    REPORT_NAME,
+    plan_study,
+    run_study,
+    study_units,
+)
+
+# ------------------------------------------------------------------ Bode plots (Fig. 7.7)
+
+
+@pytest.fixture(scope="module")
+def bode():
+    return run_bode()
+
+
+def test_reference_to_output_is_0_db_at_dc_with_about_1_rad_s_bandwidth(bode):
+    # Section 7.1.1: "the static gain of the reference to the output transfer function is 0 dB
+    # for all position subsystems" and they "track frequencies up to roughly 1 rad/s".
+    for sub in ("height", "x", "y"):
+        for plant in ("design", "cascade") if sub != "height" else ("design",):
+            r = bode.get(sub, "ref-output", plant)
+            assert abs(r.dc_gain_db) < 1e-9, (sub, plant)
+            assert 0.6 < r.bandwidth_rad_s < 1.2, (sub, plant, r.bandwidth_rad_s)
+            # the -3 dB point is where the computed response crosses -3 dB
+            k = np.searchsorted(r.omega_rad_s, r.bandwidth_rad_s)
+            assert r.magnitude_db[k - 1] > -3.0 > r.magnitude_db[k]
+    # the x and y outer loops share their design (Table 7.8): identical on the design model
+    x, y = bode.get("x", "ref-output"), bode.get("y", "ref-output")
+    np.testing.assert_allclose(x.magnitude_db, y.magnitude_db, atol=1e-9)
+
+
+def test_actuation_is_band_pass_and_attenuated_and_noise_is_attenuated_at_high_frequency(bode):
+    for sub in ("height", "x", "y"):
+        act = bode.get(sub, "ref-actuation")
+        assert act.dc_gain_db == -math.inf  # double-integrator plant: no steady actuation
+        assert act.peak_db < 0.0  # "the reference is always attenuated" (Section 7.1.1)
+        assert act.omega_rad_s[0] < act.peak_rad_s < act.omega_rad_s[-1]  # band-pass
+        noise = bode.get(sub, "noise-output")
+        assert abs(noise.dc_gain_db) < 1e-9  # a constant offset passes, as integral action must
+        at_30 = np.interp(30.0, noise.omega_rad_s, noise.magnitude_db)
+        assert at_30 < -30.0, (sub, at_30)
+
+
+def _zoh(sys, dt):
+    """ZOH discretization by the block matrix exponential (independent of python-control)."""
+    A, B = np.asarray(sys.A), np.asarray(sys.B)
+    n, m = B.shape
+    M = expm(np.block([[A, B], [np.zeros((m, n + m))]]) * dt)
+    return M[:n, :n], M[:n, n:]
+
+
+def _amplitude(t, y, w):
+    """Complex amplitude of the sinusoid at w in y (least squares on sin/cos)."""
+    X = np.column_stack([np.cos(w * t), np.sin(w * t), np.ones_like(t)])
+    c, s, _ = np.linalg.lstsq(X, y, rcond=None)[0]
+    return complex(c, -s)
+
+
+def _run_real_controller(subsystem, w, channel, seconds=60.0):
+    """The lqr-cascade controller itself on the linear ZOH plant, a sinusoid at w (rad/s) on the
+    reference or on the position measurement; returns (time, output, input-sinusoid)."""
+    p = VehicleParams.ardrone2()
+    ctrl = make_controller("lqr-cascade", p)
+    dt = DEFAULT_DT
+    if subsystem == "height":
+        Ad, Bd = _zoh(height(p), dt)
+        idx, ref_col, u_col = {0: 2, 1: 8}, 2, 0
+    else:  # x with the inner pitch loop: [x, vx, θ, θ̇] driven by τθ (3.39)
+        Ad, Bd = _zoh(x_inertial(p), dt)
+        idx, ref_col, u_col = {0: 0, 1: 6, 2: 4, 3: 10}, 0, 2
+    K = int(seconds / dt) + 1
+    t = np.arange(K) * dt
+    s = np.zeros(Ad.shape[0])
+    X = np.zeros((1, 12))
+    ctrl.reset(StateEstimate(X.copy()), np.zeros((1, 4)))
+    y = np.empty(K)
+    drive = np.sin(w * t)
+    for k in range(K):
+        X[:] = 0.0
+        for i, j in idx.items():
+            X[0, j] = s[i]
+        ref = np.zeros((1, 4))
+        if channel == "r":
+            ref[0, ref_col] = drive[k]
+        else:
+            X[0, idx[0]] += drive[k]  # measurement noise on the position
+        u = ctrl.step(t[k], StateEstimate(X), ref)[0, u_col]
+        if subsystem == "height":
+            u -= p.m * p.g  # u_z = T − m g (3.23)
+        y[k] = s[0]
+        s = Ad @ s + Bd[:, 0] * u
+    return t, y, drive
+
+
+@pytest.mark.parametrize(
+    ("subsystem", "plant", "channel", "w"),
+    [
+        ("height", "design", "r", 0.5),
+        ("height", "design", "n", 3.0),
+        ("x", "cascade", "r", 1.0),
+        ("x", "cascade", "n", 4.0),
+    ],
+)
+def test_bode_matches_the_controller_running_on_the_linear_plant(subsystem, plant, channel, w):
+    # Independent check of the whole construction (ZOH, gain layout, integrator rule, inner
+    # loop): the real LQRCascade controller driven by a sinusoid, its steady-state output
+    # amplitude and phase against the closed loop's frequency response at z = e^{jω dt}.
+    loop = outer_loop(subsystem, plant=plant)
+    G = complex(np.squeeze(loop["y", channel](np.exp(1j * w * DEFAULT_DT))))
+    t, y, drive = _run_real_controller(subsystem, w, channel)
+    tail = t > 40.0
+    got = _amplitude(t[tail], y[tail], w) / _amplitude(t[tail], drive[tail], w)
+    assert abs(got - G) < 1e-6 * max(1.0, abs(G)), (got, G)
+
+
+def test_integrator_rules_and_validation():
+    K = np.array([2.0, 3.0, -1.0])
+    back = integral_loop_controller(K, 0.01, "backward", "c")
+    fwd = integral_loop_controller(K, 0.01, "forward", "c")
+    # backward: ζ_k = q_k − dt y_k feeds y straight through (K_ζ dt more on the y gain)
+    assert back.D[0, 1] == pytest.approx(-(2.0 + 1.0 * 0.01))
+    assert fwd.D[0, 1] == pytest.approx(-2.0)
+    assert back.input_labels == ["r", "s0", "s1", "n"]
+    with pytest.raises(ValueError, match="integrator rule must be one of"):
+        integral_loop_controller(K, 0.01, "trapezoid")
+    with pytest.raises(ValueError, match="subsystem must be one of"):
+        outer_loop("yaw")
+    with pytest.raises(ValueError, match="plant must be 'design' or 'cascade'"):
+        outer_loop("x", plant="ideal")
+
+
+def test_bode_frame_has_units_in_names(bode):
+    frame = bode.to_frame()
+    assert {"omega_rad_s", "magnitude_db", "phase_deg", "gain_unit"} <= set(frame.columns)
+    assert len(frame) == 15 * 400  # 3 height + 2×3 x + 2×3 y responses × 400 frequencies
+    doc = json.loads(json.dumps(bode.to_dict()))
+    act = [r for r in doc["responses"] if r["channel"] == "ref-actuation"]
+    assert all(r["dc_gain_db"] is None for r in act)  # −∞ dB is written as null
+
+
+# ------------------------------------------------------------------ the study (quick run)
+
+
+def quick_study_dir(tmp_path_factory) -> tuple:
+    """Run ``run_study(quick=True)`` on a 2-process pool once per test session; return
+    ``(out_dir, StudyResult or None)``. The browser test module reuses the same run."""
+    out = tmp_path_factory.getbasetemp() / "quick-study"
+    marker = out / "results.json"
+    if marker.exists():
+        return out, None
+    result = run_study(out, quick=True, config=ExecutionConfig(workers=2), progress=False)
+    return out, result
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out, result = quick_study_dir(tmp_path_factory)
+    doc = json.loads((out / "results.json").read_text())
+    return out, result, doc
+
+
+def _values(doc: dict) -> dict:
+    return {u["unit_id"]: u["value"] for u in doc["units"]}
+
+
+def test_quick_study_writes_report_results_and_data(quick):
+    out, result, doc = quick
+    assert (out / REPORT_NAME).stat().st_size > 100_000
+    assert not (out / PARTIAL_RESULTS_NAME).exists()
+    assert doc["format"] == "quadlab.results/1" and doc["complete"] is True
+    assert doc["study"]["quick"] is True and doc["study"]["track_duration_s"] == 15.0
+    ids = [u["unit_id"] for u in doc["units"]]
+    assert ids == [u.unit_id for u in study_units(plan_study(quick=True))]
+    assert len(ids) == 26 and all(u["status"] == "ok" for u in doc["units"])
+    assert all(u["seed"] == unit_seed(0, u["unit_id"]) for u in doc["units"])
+    # the run said so in the report, and --json gets a compact summary
+    html = (out / REPORT_NAME).read_text(encoding="utf-8")
+    assert "(quick run)" in html and "QUICK RUN" in html
+    if result is not None:
+        d = json.loads(json.dumps(result.to_dict()))
+        assert d["complete"] is True and d["quick"] is True and d["n_units"] == 26
+        assert [r["architecture"] for r in d["ranking"]] == [
+            r["architecture"] for r in doc["study"]["ranking"]
+        ]
+        assert len(json.dumps(d)) < 5_000  # a summary, not the data
+
+    data = out / "data"
+    for a in ARCHS:
+        assert (data / f"robustness-{a}.parquet").exists()
+        assert (data / f"track-{a}.parquet").exists()
+        assert (data / f"track-{a}-estimates.parquet").exists()
+    for name in ("design-eigenvalues", "step-metrics", "track-rmse", "ranking", "bode-summary"):
+        assert (data / f"{name}.csv").exists(), name
+    step = SimResult.load(data / "step-lqr-cascade-x.parquet")
+    assert step.controller_name == "lqr-cascade" and step.time[-1] == pytest.approx(12.0)
+    # every step file is there, one per (architecture, subsystem)
+    n_steps = sum(len(v["subsystems"]) for k, v in _values(doc).items() if k.startswith("step-"))
+    assert len(list(data.glob("step-*.parquet"))) == n_steps == 32  # 4 + 6 + 6 + 6 + 4 + 6
+
+
+def test_quick_study_numbers_are_this_runs_and_consistent_across_files(quick):
+    import pandas as pd
+
+    out, _, doc = quick
+    values = _values(doc)
+    # the designs in results.json are an independent design_all() here, to the last bit
+    ours = to_jsonable({a: d.to_dict() for a, d in design_all().items()})
+    assert values["design"] == ours
+    # the RMSE table on disk is the tracking units' numbers; the flown time is the quick 15 s
+    rmse = pd.read_csv(out / "data" / "track-rmse.csv").set_index("architecture")
+    for a in ARCHS:
+        v = values[f"track-{a}"]
+        assert rmse.loc[a, "rmse_x_m"] == v["rmse"]["x_m"]
+        assert rmse.loc[a, "rmse_yaw_deg"] == v["rmse"]["yaw_deg"]
+        assert rmse.loc[a, "duration_s"] == pytest.approx(15.0)
+        res = SimResult.load(out / "data" / f"track-{a}.parquet")
+        err = res.states[0, :, 2] - res.references[0, :, 2]
+        assert math.sqrt(np.mean(err**2)) == pytest.approx(v["rmse"]["z_m"], rel=1e-12)
+    # the ranking's robustness fraction is the grid's own count
+    for r in doc["study"]["ranking"]:
+        cells = values[f"robustness-{r['architecture']}"]["cells"]
+        assert len(cells) == 6
+        assert r["robust_fraction"] == sum(c["meets_criteria"] for c in cells) / 6
+    ranks = [r["rank"] for r in doc["study"]["ranking"]]
+    scores = [r["score"] for r in doc["study"]["ranking"]]
+    assert ranks == [1, 2, 3, 4, 5, 6] and scores == sorted(scores)
+
+
+#: Units of the quick study rerun in this process: one linear and one nonlinear architecture
+#: through every kind of unit except the wall-clock benchmarks (the whole study would double the
+#: test time; every unit kind and both seeded and deterministic units are covered).
+IDENTITY_UNITS = (
+    "track-lqr-cascade",
+    "track-fl-cascade",
+    "design",
+    "bode-lqr-cascade",
+    "robustness-lqr-cascade",
+    "step-lqr-cascade",
+    "robustness-fl-cascade",
+    "step-fl-cascade",
+)
+
+
+def test_results_are_identical_in_process_and_on_a_2_process_pool(quick):
+    # Units of the quick study rerun in this process, against the pool run's results.json and
+    # its time series on disk, exactly.
+    out, _, doc = quick
+    units = [u for u in study_units(plan_study(quick=True)) if u.unit_id in IDENTITY_UNITS]
+    assert len(units) == len(IDENTITY_UNITS)
+    run = run_units(units, ExecutionConfig(workers=1))
+    assert run.complete and run.executor == "in-process"
+    pool = _values(doc)
+    for uid, value in run.values.items():
+        summary = value.to_dict() if hasattr(value, "to_dict") else value
+        assert to_jsonable(summary) == pool[uid], uid
+    for a in ("lqr-cascade", "fl-cascade"):
+        disk = SimResult.load(out / "data" / f"track-{a}.parquet")
+        here = run.values[f"track-{a}"].result
+        np.testing.assert_array_equal(disk.states, here.states)
+        np.testing.assert_array_equal(disk.u_commanded, here.u_commanded)
+    assert doc["run"]["executor"] == "local process pool, 2 workers"
+
+
+@pytest.mark.cluster
+def test_robustness_sweep_on_a_dask_cluster_matches_the_local_run():
+    distributed = pytest.importorskip("distributed")
+    wanted = ("robustness-lqr-single", "robustness-fl-static", "robustness-fl-dynamic")
+    units = [u for u in study_units(plan_study(quick=True)) if u.unit_id in wanted]
+    assert len(units) == 3
+    local = run_units(units, ExecutionConfig(workers=1))
+    with distributed.LocalCluster(
+        n_workers=2, processes=True, threads_per_worker=1, dashboard_address=":0"
+    ) as cluster:
+        remote = run_units(units, ExecutionConfig(scheduler=cluster.scheduler_address))
+    assert remote.complete and remote.executor.startswith("dask cluster at tcp://")
+    assert list(remote.values) == list(local.values) == [u.unit_id for u in units]
+    for uid in local.values:
+        assert to_jsonable(remote.values[uid].to_dict()) == to_jsonable(local.values[uid].to_dict())
+        np.testing.assert_array_equal(
+            remote.values[uid].result.states, local.values[uid].result.states
+        )
+
+
+def failing_unit(*, seed: int) -> dict:
+    """A unit whose function raises (module level, so it is importable as a work unit)."""
+    raise FloatingPointError("vehicle left the bounds at t = 3.2 s")
+
+
+def ok_unit(*, seed: int) -> dict:
+    return {"seed": seed}
+
+
+def test_an_incomplete_study_writes_partial_results_and_no_report(tmp_path, monkeypatch):
+    import quadlab.studies.study as study
+
+    def units(plan):
+        return (
+            WorkUnit.for_study("design", ok_unit, {}, study_seed=plan.seed),
+            WorkUnit.for_study("track-fl-cascade", failing_unit, {}, study_seed=plan.seed),
+        )
+
+    monkeypatch.setattr(study, "study_units", units)
+    # what an earlier complete run left behind
+    (tmp_path / "data").mkdir()
+    for stale in (
+        "results.json",
+        REPORT_NAME,
+        "data/step-lqr-single-x.parquet",
+        "data/ranking.csv",
+    ):
+        (tmp_path / stale).write_text("old")
+    with pytest.raises(SweepIncomplete, match=r"track-fl-cascade.*FloatingPointError.*3\.2 s"):
+        run_study(tmp_path, quick=True, config=ExecutionConfig(workers=1), progress=False)
+    partial = json.loads((tmp_path / PARTIAL_RESULTS_NAME).read_text())
+    assert partial["complete"] is False and partial["error"].startswith("INCOMPLETE: 1 of 2")
+    assert [u["status"] for u in partial["units"]] == ["ok", "failed"]
+    for gone in ("results.json", REPORT_NAME, "data/step-lqr-single-x.parquet", "data/ranking.csv"):
+        assert not (tmp_path / gone).exists(), gone
+
+
+def test_run_study_refuses_weights_it_cannot_apply_everywhere(tmp_path):
+    with pytest.raises(ValueError, match="run_track takes no weights"):
+        run_study(tmp_path, quick=True, weights={"lqr-cascade": {"height": {"R": [1]}}})
+    with pytest.raises(ValueError, match="seed must be an int >= 0"):
+        plan_study(seed=-1)
