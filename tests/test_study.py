@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -27,12 +28,14 @@ from quadlab.studies.executor import (
     to_jsonable,
     unit_seed,
 )
+from quadlab.studies.report import render_html
 from quadlab.studies.study import (
     REPORT_NAME,
     plan_study,
     run_study,
     study_units,
 )
+from quadlab.studies.study_report import build_report, close_figures, compare_architectures
 
 # ------------------------------------------------------------------ Bode plots (Fig. 7.7)
 
@@ -170,15 +173,18 @@ def test_bode_frame_has_units_in_names(bode):
 # ------------------------------------------------------------------ the study (quick run)
 
 
+_QUICK_RUNS: dict = {}  # output directory -> StudyResult, shared by the modules of a session
+
+
 def quick_study_dir(tmp_path_factory) -> tuple:
     """Run ``run_study(quick=True)`` on a 2-process pool once per test session; return
-    ``(out_dir, StudyResult or None)``. The browser test module reuses the same run."""
+    ``(out_dir, StudyResult)``. The browser test module reuses the same run."""
     out = tmp_path_factory.getbasetemp() / "quick-study"
-    marker = out / "results.json"
-    if marker.exists():
-        return out, None
-    result = run_study(out, quick=True, config=ExecutionConfig(workers=2), progress=False)
-    return out, result
+    if out not in _QUICK_RUNS:
+        _QUICK_RUNS[out] = run_study(
+            out, quick=True, config=ExecutionConfig(workers=2), progress=False
+        )
+    return out, _QUICK_RUNS[out]
 
 
 @pytest.fixture(scope="module")
@@ -205,13 +211,13 @@ def test_quick_study_writes_report_results_and_data(quick):
     # the run said so in the report, and --json gets a compact summary
     html = (out / REPORT_NAME).read_text(encoding="utf-8")
     assert "(quick run)" in html and "QUICK RUN" in html
-    if result is not None:
-        d = json.loads(json.dumps(result.to_dict()))
-        assert d["complete"] is True and d["quick"] is True and d["n_units"] == 26
-        assert [r["architecture"] for r in d["ranking"]] == [
-            r["architecture"] for r in doc["study"]["ranking"]
-        ]
-        assert len(json.dumps(d)) < 5_000  # a summary, not the data
+    d = json.loads(json.dumps(result.to_dict()))
+    assert d["complete"] is True and d["quick"] is True and d["n_units"] == 26
+    assert [r["architecture"] for r in d["ranking"]] == [
+        r["architecture"] for r in doc["study"]["ranking"]
+    ]
+    assert d["report"] == str(out / REPORT_NAME) and d["n_data_files"] == len(result.data_files)
+    assert len(json.dumps(d)) < 5_000  # a summary, not the data
 
     data = out / "data"
     for a in ARCHS:
@@ -268,6 +274,31 @@ IDENTITY_UNITS = (
     "robustness-fl-cascade",
     "step-fl-cascade",
 )
+
+
+def test_a_full_run_report_says_full_and_flags_differences_from_table_7_32(quick):
+    # The report's full-run wording on this run's values (the full study takes minutes): no quick
+    # markers, and RMSE more than 10 % from Table 7.32 flagged with the measured cause.
+    _, result, _ = quick
+    sv = result.values
+    plan = dataclasses.replace(sv.plan, quick=False, track_duration_s=None, figure_architectures=())
+    sv = dataclasses.replace(sv, plan=plan)
+    comparison = compare_architectures(sv)
+    info = {
+        "executor": "in-process",
+        "n_units": 26,
+        "sweep_s": 1.0,
+        "attempts": {},
+        "data_files": [],
+    }
+    report = build_report(sv, comparison, info)
+    try:
+        html = render_html(report)
+    finally:
+        close_figures(report)
+    assert "quick run" not in html.lower() and report.meta["run"] == "full"
+    assert "differs from Table 7.32 by more than 10%" in html
+    assert [s.section_id for s in report.sections][0] == "comparison"
 
 
 def test_results_are_identical_in_process_and_on_a_2_process_pool(quick):

@@ -414,7 +414,41 @@ def tune(
         io.print_json(result.to_dict())
         return
     d = result.to_dict()
-    io.stdout.print_json(data=io.to_jsonable(d))
+    t = Table(
+        title=f"{arch}/{subsystem}: tuned design beside the thesis's and Bryson's rule",
+        header_style="bold",
+    )
+    for col in (
+        "design",
+        "Q (diag)",
+        "R",
+        "Mp (%)",
+        "ts (s)",
+        "effort",
+        "noise",
+        "cost",
+        "criteria",
+    ):
+        t.add_column(col, justify="left" if col in ("design", "Q (diag)", "R") else "right")
+    for name in ("tuned", "thesis", "bryson"):
+        r = d[name]
+        ts = r["settling_time_s"]
+        t.add_row(
+            name,
+            ", ".join(f"{v:.4g}" for v in r["Q"]),
+            ", ".join(f"{v:.4g}" for v in r["R"]),
+            f"{r['overshoot_percent']:.2f}",
+            "—" if ts is None else f"{ts:.2f}",
+            f"{r['effort']:.3g}",
+            f"{r['noise_sensitivity']:.3g}",
+            f"{r['cost']:.3f}",
+            "[green]met[/]" if r["meets_criteria"] else "[red]not met[/]",
+        )
+    io.stdout.print(t)
+    io.stdout.print(
+        f"{d['evaluations']} candidates on the nonlinear loop, seed {seed}; cost 1 = "
+        "the thesis design (docs/tuning.md)"
+    )
 
 
 @app.command()

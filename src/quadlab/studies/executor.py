@@ -539,11 +539,21 @@ def _run_in_process(ledger: _Ledger) -> None:
         ledger.finished(_execute(unit))
 
 
-def _mp_context() -> multiprocessing.context.BaseContext:
+def _mp_context(preload: Iterable[str] = ()) -> multiprocessing.context.BaseContext:
     # Not "fork": the caller may hold threads (Rich's refresh thread, a Dask client), and forking a
     # threaded process can deadlock. "forkserver" forks workers from a clean single-threaded server.
     methods = multiprocessing.get_all_start_methods()
-    return multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" not in methods:
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    # Import the units' modules once, in the server, so every forked worker starts with NumPy,
+    # SciPy, python-control and quadlab loaded: otherwise each new pool pays ~2 s per worker
+    # (a 13x slowdown measured on `quadlab tune`, which builds a pool per generation). It only
+    # takes effect before the server first starts, which is the first pool of a process.
+    modules = sorted({m for m in preload if m and m != "__main__"})
+    if modules:
+        ctx.set_forkserver_preload(modules)
+    return ctx
 
 
 _Casualties = list[tuple[WorkUnit, BaseException]]
@@ -613,7 +623,7 @@ def _run_pool(ledger: _Ledger, workers: int) -> None:
     and is rerun alone, where a death is unambiguous. So a unit that always kills its worker is
     reported, and the units that happened to run beside it are not.
     """
-    ctx = _mp_context()
+    ctx = _mp_context(u.fn.__module__ for u in ledger.units)
     order = {u.unit_id: i for i, u in enumerate(ledger.units)}
     queue: deque[WorkUnit] = deque(ledger.units)
     suspects: deque[WorkUnit] = deque()

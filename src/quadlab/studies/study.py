@@ -52,6 +52,15 @@ import pandas as pd
 
 from quadlab.constants import ARCHITECTURES, DEFAULT_DT
 from quadlab.model.params import VehicleParams
+from quadlab.studies.executor import (
+    RESULTS_NAME,
+    ExecutionConfig,
+    SweepIncomplete,
+    WorkUnit,
+    run_units,
+    write_atomic,
+    write_results,
+)
 
 __all__ = [
     "StudyPlan",
@@ -269,8 +278,6 @@ def plan_study(
 def study_units(plan: StudyPlan):
     """The work units of ``plan``: the slow ones (tracking) first, so a pool stays busy, and the
     benchmarks last, when the fewest other units compete with them for the machine."""
-    from quadlab.studies.executor import WorkUnit
-
     s, p, w = plan.seed, plan.params, plan.weights
     units = [
         WorkUnit.for_study(
@@ -353,7 +360,7 @@ def collect_values(plan: StudyPlan, values: Mapping[str, Any]) -> StudyValues:
     )
 
 
-def _summary(unit_id: str, value: Any) -> Any:
+def _summary(value: Any) -> Any:
     """What ``results.json`` records of a unit's value: its summary, without time series."""
     to_dict = getattr(value, "to_dict", None)
     return to_dict() if callable(to_dict) else value
@@ -379,8 +386,6 @@ def _replace_file(path: Path, write: Callable[[Path], Any]) -> Path:
 def _write_frame(frame: pd.DataFrame, path: Path, metadata: Mapping | None = None) -> Path:
     """A table as Parquet (``metadata`` as JSON under ``quadlab.study`` in the schema) or CSV."""
     if path.suffix == ".csv":
-        from quadlab.studies.executor import write_atomic
-
         return write_atomic(path, frame.to_csv(index=False))
 
     def parquet(tmp: Path) -> None:
@@ -407,28 +412,39 @@ _DATA_PATTERNS = (
 )
 
 
-def _write_data(sv: StudyValues, tables: Mapping[str, pd.DataFrame], data: Path) -> list[Path]:
-    """The data behind every figure and table (see ``docs/study.md``)."""
-    written = []
+def _data_files(
+    sv: StudyValues, tables: Mapping[str, pd.DataFrame]
+) -> dict[str, Callable[[Path], Path]]:
+    """Every file of ``DATA_DIR`` by name, with the function that writes it to a path (see
+    ``docs/study.md`` for the contents)."""
+
+    def sim(res) -> Callable[[Path], Path]:
+        return lambda path: _replace_file(path, res.save)
+
+    def frame(df: pd.DataFrame, meta: Mapping | None = None) -> Callable[[Path], Path]:
+        return lambda path: _write_frame(df, path, meta)
+
+    files: dict[str, Callable[[Path], Path]] = {}
     for a, study in sv.steps.items():
         for sub, res in study.runs.items():
-            path = data / f"step-{a}-{sub}.parquet"
-            written.append(_replace_file(path, res.save))
+            files[f"step-{a}-{sub}.parquet"] = sim(res)
     for a, rob in sv.robustness.items():
-        written.append(_replace_file(data / f"robustness-{a}.parquet", rob.result.save))
+        files[f"robustness-{a}.parquet"] = sim(rob.result)
     for a, tr in sv.tracks.items():
-        written.append(_replace_file(data / f"track-{a}.parquet", tr.result.save))
+        files[f"track-{a}.parquet"] = sim(tr.result)
         meta = {"architecture": a, "seed": tr.seed, "attitude_filter": tr.attitude_filter}
-        written.append(
-            _write_frame(_estimates_frame(tr), data / f"track-{a}-estimates.parquet", meta)
-        )
-    written.append(
-        _write_frame(sv.bode.to_frame(), data / "bode-lqr-cascade.parquet", sv.bode.to_dict())
-    )
-    for name, frame in tables.items():
-        written.append(_write_frame(frame, data / f"{name}.csv"))
+        files[f"track-{a}-estimates.parquet"] = frame(_estimates_frame(tr), meta)
+    files["bode-lqr-cascade.parquet"] = frame(sv.bode.to_frame(), sv.bode.to_dict())
+    for name, df in tables.items():
+        files[f"{name}.csv"] = frame(df)
+    return files
+
+
+def _write_data(files: Mapping[str, Callable[[Path], Path]], data: Path) -> list[Path]:
+    """Write every file, then remove the files of an earlier run that this one did not write."""
+    written = [write(data / name) for name, write in files.items()]
     keep = set(written)
-    for pattern in _DATA_PATTERNS:  # files of an earlier run that this one did not write
+    for pattern in _DATA_PATTERNS:
         for p in data.glob(pattern):
             if p not in keep:
                 p.unlink(missing_ok=True)
@@ -545,7 +561,7 @@ def run_study(
     out_dir: str | Path,
     *,
     quick: bool = False,
-    config=None,
+    config: ExecutionConfig | None = None,
     params: VehicleParams | None = None,
     weights: Mapping[str, Mapping] | None = None,
     seed: int = 0,
@@ -587,14 +603,6 @@ def run_study(
         Dask: the scheduler cannot be reached or has no workers.
     """
     from quadlab.studies import study_report
-    from quadlab.studies.executor import (
-        RESULTS_NAME,
-        ExecutionConfig,
-        SweepIncomplete,
-        run_units,
-        write_atomic,
-        write_results,
-    )
     from quadlab.studies.progress import make_progress
     from quadlab.studies.report import render_html
 
@@ -611,7 +619,7 @@ def run_study(
     out.mkdir(parents=True, exist_ok=True)
     units = study_units(plan)
     run = run_units(units, config, progress=make_progress(progress, "quadlab study"))
-    summaries = {uid: _summary(uid, v) for uid, v in run.values.items()}
+    summaries = {uid: _summary(v) for uid, v in run.values.items()}
     stripped = dataclasses.replace(run, values=summaries)
     meta = {"name": STUDY_NAME, **plan.describe()}
     if not run.complete:
@@ -622,21 +630,13 @@ def run_study(
     sv = collect_values(plan, run.values)
     comparison = study_report.compare_architectures(sv)
     tables = study_report.data_tables(sv, comparison)
-    data = out / DATA_DIR
-    data_names = sorted(
-        [f"{n}.csv" for n in tables]
-        + [f"step-{a}-{s}.parquet" for a, st in sv.steps.items() for s in st.runs]
-        + [f"robustness-{a}.parquet" for a in sv.robustness]
-        + [f"track-{a}.parquet" for a in sv.tracks]
-        + [f"track-{a}-estimates.parquet" for a in sv.tracks]
-        + ["bode-lqr-cascade.parquet"]
-    )
+    files = _data_files(sv, tables)
     run_info = {
         "executor": run.executor,
         "n_units": len(units),
         "sweep_s": run.elapsed_s,
         "attempts": dict(run.attempts),
-        "data_files": [f"{DATA_DIR}/{n}" for n in data_names],
+        "data_files": [f"{DATA_DIR}/{n}" for n in sorted(files)],
     }
     t_report = time.perf_counter()
     report = study_report.build_report(sv, comparison, run_info)
@@ -645,16 +645,18 @@ def run_study(
     finally:
         study_report.close_figures(report)
     report_s = time.perf_counter() - t_report
-    files = _write_data(sv, tables, data)
+    # The old results.json goes first: until the new one is written (last), the directory must
+    # not show a complete result beside data and a report that are not its own.
+    (out / RESULTS_NAME).unlink(missing_ok=True)
+    written = _write_data(files, out / DATA_DIR)
     report_path = write_atomic(out / REPORT_NAME, html)
     meta["ranking"] = comparison["ranking"]
     results_path = write_results(stripped, out, study=meta)
-    assert results_path == out / RESULTS_NAME
     return StudyResult(
         out_dir=out,
         report_path=report_path,
         results_path=results_path,
-        data_files=tuple(sorted(files)),
+        data_files=tuple(sorted(written)),
         quick=plan.quick,
         seed=plan.seed,
         executor=run.executor,

@@ -1009,6 +1009,8 @@ def _tracking_section(sv, figs: Mapping[str, dict]) -> Section:
     plan = sv.plan
     quick_note = (
         f"quick run: {plan.track_duration_s:g} s of the trajectory, not comparable with Table 7.32"
+        if plan.quick
+        else ""
     )
     rows = []
     for a, tr in sv.tracks.items():
