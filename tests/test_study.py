@@ -383,3 +383,57 @@ def test_run_study_refuses_weights_it_cannot_apply_everywhere(tmp_path):
         run_study(tmp_path, quick=True, weights={"lqr-cascade": {"height": {"R": [1]}}})
     with pytest.raises(ValueError, match="seed must be an int >= 0"):
         plan_study(seed=-1)
+
+
+def _fake_values(rmse_x, meets, var_scale, step_us, diverged=()):
+    """A StudyValues-like object with just what compare_architectures reads."""
+    from types import SimpleNamespace
+
+    archs = tuple(f"a{i}" for i in range(len(rmse_x)))
+    tracks = {
+        a: SimpleNamespace(
+            rmse={"x_m": rmse_x[i], "y_m": 0.0, "z_m": 0.0, "yaw_deg": 0.1},
+            actuation_variance={
+                "T_N2": 1e-4 * var_scale[i],
+                "tau_phi_N2m2": 1e-6 * var_scale[i],
+                "tau_theta_N2m2": 2e-6 * var_scale[i],
+                "tau_psi_N2m2": 3e-6 * var_scale[i],
+            },
+            result=SimpleNamespace(diverged=np.array([a in diverged])),
+        )
+        for i, a in enumerate(archs)
+    }
+    robustness = {
+        a: SimpleNamespace(
+            cells=[{"meets_criteria": k < meets[i], "stable": True} for k in range(4)]
+        )
+        for i, a in enumerate(archs)
+    }
+    bench = {
+        a: {"controller_step_s": step_us[i] * 1e-6, "closed_loop_step_s": 1e-3}
+        for i, a in enumerate(archs)
+    }
+    plan = SimpleNamespace(architectures=archs)
+    return SimpleNamespace(plan=plan, tracks=tracks, robustness=robustness, bench=bench)
+
+
+def test_ranking_is_the_mean_of_four_ranks_with_ties_shared_and_divergence_last():
+    sv = _fake_values(
+        rmse_x=[0.05, 0.02, 0.03, 0.01],
+        meets=[4, 2, 2, 0],
+        var_scale=[1.0, 4.0, 2.0, 8.0],
+        step_us=[100.0, 300.0, 200.0, 50.0],
+        diverged=("a3",),
+    )
+    c = compare_architectures(sv)
+    rows = c["rows"]
+    assert [rows[a]["rank_tracking"] for a in ("a0", "a1", "a2", "a3")] == [3.0, 1.0, 2.0, 4.0]
+    assert [rows[a]["rank_robustness"] for a in ("a0", "a1", "a2", "a3")] == [1.0, 2.5, 2.5, 4.0]
+    assert [rows[a]["rank_actuation"] for a in ("a0", "a1", "a2", "a3")] == [1.0, 3.0, 2.0, 4.0]
+    assert [rows[a]["rank_computation"] for a in ("a0", "a1", "a2", "a3")] == [2.0, 4.0, 3.0, 1.0]
+    assert math.isnan(rows["a3"]["position_rmse_m"])  # diverged: no error to rank, ranks last
+    # the actuation index is the variance relative to the median architecture, unit-free:
+    # var_scale / median(1, 2, 4, 8) = var_scale / 3 for every one of the four quantities
+    assert rows["a2"]["actuation_index"] == pytest.approx(2.0 / 3.0)
+    assert [r["architecture"] for r in c["ranking"]] == ["a0", "a2", "a1", "a3"]
+    assert [r["score"] for r in c["ranking"]] == [1.75, 2.375, 2.625, 3.25]

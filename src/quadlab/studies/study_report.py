@@ -121,6 +121,8 @@ def compare_architectures(sv) -> dict:
         tr = sv.tracks.get(a)
         rm = tr.rmse if tr is not None else {}
         pos = math.sqrt(sum(_f(rm.get(k)) ** 2 for k in ("x_m", "y_m", "z_m")))
+        if tr is None or bool(np.any(tr.result.diverged)):
+            pos = math.nan  # a vehicle frozen by the simulator has no tracking error to rank
         cells = sv.robustness[a].cells
         var = tr.actuation_variance if tr is not None else {}
         bench = sv.bench[a]
@@ -426,11 +428,11 @@ def _comparison_section(sv, comparison) -> Section:
     cols = [
         Column("architecture", "Architecture"),
         Column("id", "Id"),
-        Column("rmse", "Position RMSE", "m", 4),
-        Column("robust", "Grid cells meeting criteria", "-", 2),
-        Column("actuation", "Actuation variance index", "-", 2),
-        Column("controller", "Controller step", "µs", 1),
-        Column("score", "Mean rank", "rank", 2),
+        Column("rmse", "Pos. RMSE", "m", 4),
+        Column("robust", "Robust", "-", 2),
+        Column("actuation", "Actuation", "-", 2),
+        Column("controller", "Step", "µs", 1),
+        Column("score", "Mean", "rank", 2),
     ]
     keys = [
         ("rmse", "position_rmse_m", 1.0, True),
@@ -457,7 +459,13 @@ def _comparison_section(sv, comparison) -> Section:
             else:
                 row.append(shown)
         table_rows.append(row)
-    table = Table("comparison", "The four criteria of Section 7.4 and Chapter 8", cols, table_rows)
+    table = Table(
+        "comparison",
+        "The four criteria: position RMSE, fraction of robust grid cells, actuation variance "
+        "index, controller step time; and the mean of their ranks",
+        cols,
+        table_rows,
+    )
     rank_rows = [
         [
             r["rank"],
@@ -1024,7 +1032,7 @@ def _tracking_section(sv, figs: Mapping[str, dict]) -> Section:
             elif plan.quick and t is not None:
                 row.append(Cell(v, quick_note))
             elif t is not None and abs(v - t) > _RMSE_REL_TOL * t:
-                row.append(Cell(v, _RMSE_NOTE))
+                row.append(Cell(v, _RMSE_YAW_NOTE if k == "yaw_deg" else _RMSE_NOTE))
             else:
                 row.append(v)
             row.append(t)
@@ -1054,6 +1062,7 @@ def _tracking_section(sv, figs: Mapping[str, dict]) -> Section:
         "the loop. RMSE of the true position and yaw against the reference over the whole run, "
         f"take-off included. Rows of Table 7.32: {rows_732}; it has no fl-static-noint row.",
         Table("rmse", "Tracking RMSE, ours beside Table 7.32", cols, rows),
+        *_rmse_findings(sv),
         Table(
             "actuation-variance",
             "Variance of the commanded force and moments about a 400-sample moving average "
@@ -1075,6 +1084,53 @@ def _tracking_section(sv, figs: Mapping[str, dict]) -> Section:
                     Plot(f"track-{a}-{_slug(name)}", fig, f"{a}: {_CAPTIONS[name]}.", dpi=_DPI)
                 )
     return Section("tracking", "Trajectory tracking (Section 7.4)", blocks)
+
+
+_RMSE_YAW_NOTE = (
+    f"differs from Table 7.32 by more than {_RMSE_REL_TOL:.0%}: the yaw tracking error is of the "
+    "size of the attitude filter's yaw estimation error (the controller holds its estimate of "
+    "ψ); see the comparison under this table"
+)
+
+
+def _rmse_findings(sv) -> list[str]:
+    """What the RMSE table says beside Table 7.32, in numbers of this run."""
+    tracks = sv.tracks
+    out = []
+    in_table = [a for a in THESIS_ROW if a in tracks and tracks[a].thesis_rmse]
+    if len(in_table) >= 2:
+
+        def pos(r):
+            return math.sqrt(sum(r[k] ** 2 for k in ("x_m", "y_m", "z_m")))
+
+        ours = sorted(in_table, key=lambda a: pos(tracks[a].rmse))
+        thesis = sorted(in_table, key=lambda a: pos(tracks[a].thesis_rmse))
+        lin = [a for a in in_table if a.startswith("lqr")]
+        nonlin = [a for a in in_table if a.startswith("fl")]
+        nl_better = max(pos(tracks[a].rmse) for a in nonlin) < min(pos(tracks[a].rmse) for a in lin)
+        out.append(
+            "Position RMSE, best first — here: "
+            + ", ".join(ours)
+            + "; Table 7.32: "
+            + ", ".join(thesis)
+            + ". The thesis notes that the nonlinear approaches achieve smaller RMSE; here "
+            + (
+                "every nonlinear architecture's position RMSE is below every linear one's."
+                if nl_better
+                else "that does not hold for every pair."
+            )
+        )
+    pairs = [
+        f"{a} {tr.rmse['yaw_deg']:.3f} / {tr.estimation['attitude']['yaw_rms_deg']:.3f}"
+        for a, tr in tracks.items()
+    ]
+    out.append(
+        "Yaw: tracking RMSE / yaw estimation error RMS (deg) — " + "; ".join(pairs) + ". The "
+        "yaw loop drives its estimate of ψ to the reference, so the true ψ is off by the "
+        "estimation error; Table 7.32's 0.02–0.03° is below the yaw estimation error of the "
+        "filter simulated here."
+    )
+    return out
 
 
 _RMSE_NOTE = (
@@ -1117,7 +1173,7 @@ def _computation_section(sv) -> Section:
                     Column("closed-loop", "Closed-loop step", "µs", 1),
                     Column("realtime", "Real-time factor", "-", 1),
                     Column("batch", "Batch size"),
-                    Column("throughput", "Vehicle steps per second", "1/s", 0),
+                    Column("throughput", "Throughput", "steps/s", 0),
                 ],
                 rows,
             ),
@@ -1147,10 +1203,30 @@ def _differences_section(sv) -> Section:
         "Tracking — Section 7.4 describes the trajectory only in words; quadlab's reconstruction "
         "(docs/sensors-and-trajectory.md) is one path consistent with it, so the RMSE of "
         "Table 7.32 is compared in magnitude and order, not digit by digit.",
+        *_yaw_difference(sv),
         "Gravity — g = 9.80665 m/s² (errata item 2); hover thrusts from the mixing of (3.8), not "
         "the printed (A.4) (errata item 3).",
     ]
     return Section("differences", "Differences from the thesis and their causes", blocks)
+
+
+def _yaw_difference(sv) -> list[str]:
+    ratios, over = [], []
+    for tr in sv.tracks.values():
+        est = tr.estimation["attitude"]["yaw_rms_deg"]
+        if est and math.isfinite(est):
+            ratios.append(tr.rmse["yaw_deg"] / est)
+        if tr.thesis_rmse:
+            over.append(tr.rmse["yaw_deg"] / tr.thesis_rmse["yaw_deg"])
+    if not ratios or not over:
+        return []
+    return [
+        f"Yaw tracking — ψ RMSE is {min(over):.1f}–{max(over):.1f} times Table 7.32's. Measured "
+        f"cause: it is {min(ratios):.2f}–{max(ratios):.2f} times the RMS yaw estimation error of "
+        "the same run, i.e. the yaw loops track their estimate and the estimation error is "
+        "what remains; the thesis's 0.02–0.03° needs a better yaw estimate than the simulated "
+        "filter and sensors give."
+    ]
 
 
 def _run_section(sv, run_info: Mapping) -> Section:
@@ -1292,25 +1368,43 @@ def _summary(sv, comparison) -> list[str]:
             "but tracking RMSE is not comparable with Table 7.32; run without --quick for the "
             "full study."
         )
-    best = ranking[0]["architecture"]
+    best_arch = ranking[0]["architecture"]
 
-    def arg(key, lower=True):
+    def best(key, lower=True) -> list[str]:
+        """The architectures with the best finite value (ties all named)."""
         vals = {a: r[key] for a, r in rows.items() if math.isfinite(r[key])}
-        return (min if lower else max)(vals, key=vals.get) if vals else None
+        if not vals:
+            return []
+        top = (min if lower else max)(vals.values())
+        return [a for a, v in vals.items() if v == top]
+
+    def names(archs: list[str]) -> str:
+        return ", ".join(_label(a) for a in archs) + (" (tied)" if len(archs) > 1 else "")
 
     t, r, c, p = (
-        arg("position_rmse_m"),
-        arg("robust_fraction", False),
-        arg("actuation_index"),
-        arg("controller_step_s"),
+        best("position_rmse_m"),
+        best("robust_fraction", False),
+        best("actuation_index"),
+        best("controller_step_s"),
     )
     out.append(
-        f"Best overall: {_label(best)} (mean rank {ranking[0]['score']:.2f}). "
-        f"Lowest tracking error: {_label(t)} ({rows[t]['position_rmse_m']:.4f} m position RMSE); "
-        f"most robust: {_label(r)} ({rows[r]['robust_fraction']:.2f} of the grid meets every "
-        f"criterion); smoothest actuation: {_label(c)}; cheapest control law: {_label(p)} "
-        f"({rows[p]['controller_step_s'] * 1e6:.0f} µs per step)."
+        f"Best overall: {_label(best_arch)} (mean rank {ranking[0]['score']:.2f}). "
+        f"Lowest tracking error: {names(t)} ({rows[t[0]]['position_rmse_m']:.4f} m position "
+        f"RMSE); most robust: {names(r)} ({rows[r[0]]['robust_fraction']:.2f} of the grid meets "
+        f"every criterion); smoothest actuation: {names(c)}; cheapest control law: {names(p)} "
+        f"({rows[p[0]]['controller_step_s'] * 1e6:.0f} µs per step)."
     )
+    best_lin = next(
+        (r["architecture"] for r in ranking if r["architecture"].startswith("lqr")), None
+    )
+    best_nl = next((r["architecture"] for r in ranking if r["architecture"].startswith("fl")), None)
+    if best_lin and best_nl:
+        agree = (best_lin, best_nl) == THESIS_CHOICE
+        out.append(
+            f"Best linear and best nonlinear here: {best_lin} and {best_nl}. Chapter 8 flew "
+            f"{THESIS_CHOICE[0]} and {THESIS_CHOICE[1]}"
+            + (" — the same choice." if agree else " — a different choice; Section 1 shows why.")
+        )
     n_printed = sum(
         s["reproduced"] is not None for d in sv.designs.values() for s in d["subsystems"].values()
     )
