@@ -657,3 +657,17 @@ def test_report_loads_in_headless_chromium(tmp_path, data):
                     assert got["align"] == "right"
     png = (tmp_path / "report.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and int.from_bytes(png[20:24], "big") > 900
+
+
+def test_3d_axes_need_all_three_labels():
+    from quadlab.studies.report import FigureLabelError, check_figure_labels, new_figure
+
+    fig = new_figure()
+    ax = fig.add_subplot(projection="3d")
+    ax.plot([0, 1], [0, 1], [0, 1])
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    with pytest.raises(FigureLabelError, match="the z axis has no label"):
+        check_figure_labels(fig)
+    ax.set_zlabel("z (m)")
+    check_figure_labels(fig)

@@ -378,9 +378,19 @@ def test_an_incomplete_study_writes_partial_results_and_no_report(tmp_path, monk
         assert not (tmp_path / gone).exists(), gone
 
 
-def test_run_study_refuses_weights_it_cannot_apply_everywhere(tmp_path):
-    with pytest.raises(ValueError, match="run_track takes no weights"):
-        run_study(tmp_path, quick=True, weights={"lqr-cascade": {"height": {"R": [1]}}})
+def test_weights_reach_the_tracking_units():
+    from quadlab.studies.study import track_unit
+
+    p = VehicleParams.ardrone2()
+    base = track_unit(seed=0, architecture="lqr-cascade", params=p, duration_s=3.0)
+    tuned = track_unit(seed=0, architecture="lqr-cascade", params=p, duration_s=3.0,
+                       weights={"lqr-cascade": {"height": {"Q": [50, 1, 30]}}})
+    other = track_unit(seed=0, architecture="lqr-cascade", params=p, duration_s=3.0,
+                       weights={"fl-static": {"height": {"Q": [50, 1, 30]}}})
+    assert tuned.rmse["z_m"] != base.rmse["z_m"]
+    assert other.rmse == base.rmse
+    with pytest.raises(ValueError, match=r"unknown architecture\(s\) \['pid'\]"):
+        plan_study(quick=True, weights={"pid": {}})
     with pytest.raises(ValueError, match="seed must be an int >= 0"):
         plan_study(seed=-1)
 

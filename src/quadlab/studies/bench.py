@@ -70,11 +70,11 @@ def bench_architecture(
     arch: str, single_s: float = 20.0, batch: int = 1000, batch_s: float = 2.0
 ) -> BenchResult:
     """Time one vehicle for ``single_s`` simulated seconds and ``batch`` vehicles for
-    ``batch_s``; the best of three single runs (the least disturbed by other work)."""
+    ``batch_s``; each the best of three runs (the least disturbed by other work)."""
     if arch not in ARCHITECTURES:
         raise ValueError(f"unknown architecture {arch!r}; allowed: {list(ARCHITECTURES)}")
     p = VehicleParams.ardrone2()
     _run(arch, p, 2, 0.1)  # compile and warm caches
     single = min(_run(arch, p, 1, single_s) for _ in range(3))
-    wall_b = _run(arch, p, batch, batch_s)
+    wall_b = min(_run(arch, p, batch, batch_s) for _ in range(3))
     return BenchResult(arch, single_s, single, batch, batch_s, wall_b)

@@ -423,9 +423,15 @@ def check_figure_labels(fig: Figure, *, name: str = "figure") -> None:
     architecture names) needs a label but has no unit. An axis without its own label passes if an
     axes it is shared with (``sharex``/``sharey``, ``twinx``) has one, or if the figure has a
     ``supxlabel``/``supylabel``. Axes switched off (``ax.axis("off")``) are skipped; a colorbar
-    needs one label (its long axis). The figure must have at least one visible axes.
+    needs one label (its long axis); a 3-D axes needs x, y and z labels. The figure must have at
+    least one visible axes.
     """
-    axes = [ax for ax in fig.get_axes() if ax.get_visible() and ax.axison]
+    # mplot3d keeps ``axison`` False and draws its own panes, so a 3-D axes counts as visible.
+    axes = [
+        ax
+        for ax in fig.get_axes()
+        if ax.get_visible() and (ax.axison or getattr(ax, "name", "") == "3d")
+    ]
     if not axes:
         raise FigureLabelError(f"{name} has no visible axes")
     problems: list[str] = []

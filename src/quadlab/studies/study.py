@@ -154,12 +154,25 @@ def robustness_unit(
     )
 
 
-def track_unit(*, seed: int, architecture: str, params: VehicleParams, duration_s: float | None):
+def track_unit(
+    *,
+    seed: int,
+    architecture: str,
+    params: VehicleParams,
+    duration_s: float | None,
+    weights: Mapping | None = None,
+):
     """Trajectory tracking with sensor noise and the estimators in the loop; the unit's seed
     seeds the sensor noise."""
     from quadlab.studies.track import run_track
 
-    return run_track(architecture, params, seed=seed, duration_s=duration_s)
+    return run_track(
+        architecture,
+        params,
+        seed=seed,
+        duration_s=duration_s,
+        weights=(weights or {}).get(architecture),
+    )
 
 
 def controller_step_time_s(architecture: str, n_steps: int, repeats: int = 5) -> float:
@@ -283,7 +296,7 @@ def study_units(plan: StudyPlan):
         WorkUnit.for_study(
             f"track-{a}",
             track_unit,
-            {"architecture": a, "params": p, "duration_s": plan.track_duration_s},
+            {"architecture": a, "params": p, "duration_s": plan.track_duration_s, "weights": w},
             study_seed=s,
         )
         for a in plan.track_architectures
@@ -583,9 +596,8 @@ def run_study(
         Nominal vehicle (default AR.Drone 2.0, Table 7.1).
     weights : mapping, optional
         ``{architecture: {subsystem: {"Q": …, "R": …}}}`` overriding the thesis's weights in the
-        designs, steps, Bode plots and robustness grids. Not supported with tracking yet
-        (:func:`~quadlab.studies.track.run_track` designs from the thesis's weights), so it is
-        refused rather than silently applied to only part of the study.
+        designs, steps, Bode plots, robustness grids and tracking (what ``quadlab tune``
+        writes, read by ``quadlab study --config``).
     seed : int
         Study seed; each unit's seed is ``unit_seed(seed, unit_id)``.
     progress : bool
@@ -607,12 +619,6 @@ def run_study(
     from quadlab.studies.report import render_html
 
     t0 = time.perf_counter()
-    if weights:
-        raise ValueError(
-            "weights: run_study cannot apply design overrides to the tracking study yet "
-            "(run_track takes no weights); run `quadlab step`/`quadlab robustness` with "
-            "--config for overridden designs"
-        )
     plan = plan_study(quick=quick, params=params, weights=weights, seed=seed)
     config = config if config is not None else ExecutionConfig()
     out = Path(out_dir)

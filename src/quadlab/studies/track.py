@@ -242,6 +242,7 @@ def run_track(
     trajectory=None,
     duration_s: float | None = None,
     integrator: str = "backward",
+    weights=None,
 ) -> TrackStudy:
     """Fly the thesis trajectory with one architecture and the estimators in the loop.
 
@@ -265,6 +266,9 @@ def run_track(
         Simulated time, s (a multiple of 0.01 s); default the trajectory's duration.
     integrator : str
         The controllers' integrator rule (:func:`~quadlab.control.factory.make_controller`).
+    weights : mapping, optional
+        ``{subsystem: {"Q": ..., "R": ...}}`` overriding the thesis's weights of this
+        architecture (as ``quadlab design --config``).
 
     Returns
     -------
@@ -293,7 +297,7 @@ def run_track(
         duration_s = float(trajectory.duration)
     if not (isinstance(duration_s, int | float) and math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be a finite number of seconds > 0, got {duration_s!r}")
-    ctrl = make_controller(architecture, params, DEFAULT_DT, None, integrator)
+    ctrl = make_controller(architecture, params, DEFAULT_DT, weights, integrator)
     fb = EstimatedFeedback(
         params, architecture, attitude_filter, noise=bool(noise), sensors=TRACK_SENSORS
     )
