@@ -28,7 +28,7 @@ from quadlab.studies.executor import (
     to_jsonable,
     unit_seed,
 )
-from quadlab.studies.report import render_html
+from quadlab.studies.report import format_number, render_html
 from quadlab.studies.study import (
     REPORT_NAME,
     plan_study,
@@ -206,13 +206,13 @@ def test_quick_study_writes_report_results_and_data(quick):
     assert doc["study"]["quick"] is True and doc["study"]["track_duration_s"] == 15.0
     ids = [u["unit_id"] for u in doc["units"]]
     assert ids == [u.unit_id for u in study_units(plan_study(quick=True))]
-    assert len(ids) == 26 and all(u["status"] == "ok" for u in doc["units"])
+    assert len(ids) == 30 and all(u["status"] == "ok" for u in doc["units"])
     assert all(u["seed"] == unit_seed(0, u["unit_id"]) for u in doc["units"])
     # the run said so in the report, and --json gets a compact summary
     html = (out / REPORT_NAME).read_text(encoding="utf-8")
     assert "(quick run)" in html and "QUICK RUN" in html
     d = json.loads(json.dumps(result.to_dict()))
-    assert d["complete"] is True and d["quick"] is True and d["n_units"] == 26
+    assert d["complete"] is True and d["quick"] is True and d["n_units"] == 30
     assert [r["architecture"] for r in d["ranking"]] == [
         r["architecture"] for r in doc["study"]["ranking"]
     ]
@@ -231,6 +231,28 @@ def test_quick_study_writes_report_results_and_data(quick):
     # every step file is there, one per (architecture, subsystem)
     n_steps = sum(len(v["subsystems"]) for k, v in _values(doc).items() if k.startswith("step-"))
     assert len(list(data.glob("step-*.parquet"))) == n_steps == 32  # 4 + 6 + 6 + 6 + 4 + 6
+
+
+def test_quick_study_tunes_and_reports_beside_the_thesis(quick):
+    from quadlab.control.designs import design_architecture, weights_from_config
+    from quadlab.model.params import load_toml
+
+    out, _result, doc = quick
+    values = _values(doc)
+    html = (out / REPORT_NAME).read_text(encoding="utf-8")
+    for a, sub in (
+        ("lqr-cascade", "height"),
+        ("lqr-cascade", "x"),
+        ("fl-static", "height"),
+        ("fl-static", "x"),
+    ):
+        t = values[f"tune-{a}-{sub}"]
+        assert t["thesis"]["cost"] == pytest.approx(1.0)
+        assert f'data-table="tune-{a}-{sub}"' in html
+        assert format_number(t["tuned"]["cost"], 3) in html
+        weights = weights_from_config(load_toml(out / "data" / f"tuned-{a}-{sub}.toml"))
+        d = design_architecture(a, weights=weights[a])
+        np.testing.assert_allclose(d[sub].K, t["tuned"]["K"], rtol=1e-12)
 
 
 def test_quick_study_numbers_are_this_runs_and_consistent_across_files(quick):
@@ -286,7 +308,7 @@ def test_a_full_run_report_says_full_and_flags_differences_from_table_7_32(quick
     comparison = compare_architectures(sv)
     info = {
         "executor": "in-process",
-        "n_units": 26,
+        "n_units": 30,
         "sweep_s": 1.0,
         "attempts": {},
         "data_files": [],
@@ -383,10 +405,20 @@ def test_weights_reach_the_tracking_units():
 
     p = VehicleParams.ardrone2()
     base = track_unit(seed=0, architecture="lqr-cascade", params=p, duration_s=3.0)
-    tuned = track_unit(seed=0, architecture="lqr-cascade", params=p, duration_s=3.0,
-                       weights={"lqr-cascade": {"height": {"Q": [50, 1, 30]}}})
-    other = track_unit(seed=0, architecture="lqr-cascade", params=p, duration_s=3.0,
-                       weights={"fl-static": {"height": {"Q": [50, 1, 30]}}})
+    tuned = track_unit(
+        seed=0,
+        architecture="lqr-cascade",
+        params=p,
+        duration_s=3.0,
+        weights={"lqr-cascade": {"height": {"Q": [50, 1, 30]}}},
+    )
+    other = track_unit(
+        seed=0,
+        architecture="lqr-cascade",
+        params=p,
+        duration_s=3.0,
+        weights={"fl-static": {"height": {"Q": [50, 1, 30]}}},
+    )
     assert tuned.rmse["z_m"] != base.rmse["z_m"]
     assert other.rmse == base.rmse
     with pytest.raises(ValueError, match=r"unknown architecture\(s\) \['pid'\]"):

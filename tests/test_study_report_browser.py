@@ -23,6 +23,7 @@ SECTIONS = [
     "steps",
     "bode",
     "robustness",
+    "tuning",
     "estimation",
     "tracking",
     "computation",

@@ -381,6 +381,8 @@ def tune(
     architecture: Annotated[str, typer.Option("--architecture", "-a", help="Architecture.")],
     subsystem: Annotated[str, typer.Option("--subsystem", "-s", help="Subsystem to tune.")],
     seed: Annotated[int, typer.Option(help="Seed of the search.")] = 0,
+    generations: Annotated[int, typer.Option(help="Generations of the search.")] = 20,
+    population: Annotated[int, typer.Option(help="Candidates per generation.")] = 32,
     workers: WorkersOpt = None,
     scheduler: SchedulerOpt = None,
     config: ConfigOpt = None,
@@ -400,6 +402,8 @@ def tune(
             subsystem,
             params,
             seed=seed,
+            generations=generations,
+            population=population,
             config=_execution(workers, scheduler),
             progress=make_progress(True, f"tune {arch}/{subsystem}"),
         )

@@ -94,8 +94,10 @@ _FULL = {
     "bench": {"single_s": 20.0, "batch": 1000, "batch_s": 2.0},
     "controller_steps": 2000,
     "figure_architectures": ARCHITECTURES,
+    "tune": {"generations": 20, "population": 32},  # run_tune's defaults
 }
 _QUICK = {
+    "tune": {"generations": 2, "population": 8},
     "mass_scales": (1.0, 1.5),
     "inertia_scales": (0.5, 1.0, 2.0),
     "track_duration_s": 15.0,  # the take-off (0–10 s) and 5 s of hover at 1 m
@@ -175,6 +177,43 @@ def track_unit(
     )
 
 
+#: The subsystems the study tunes (issue 5): height and x of lqr-cascade and fl-static.
+TUNE_SUBSYSTEMS = (
+    ("lqr-cascade", "height"),
+    ("lqr-cascade", "x"),
+    ("fl-static", "height"),
+    ("fl-static", "x"),
+)
+
+
+def tune_unit(
+    *,
+    seed: int,
+    architecture: str,
+    subsystem: str,
+    params: VehicleParams,
+    tune_seed: int,
+    generations: int,
+    population: int,
+) -> dict:
+    """Automatic tuning of one subsystem (:func:`quadlab.studies.tune.run_tune`, in this
+    process). It is seeded with the *study* seed, not the unit's, so ``quadlab tune -a A -s S
+    --seed SEED`` reproduces it exactly."""
+    from quadlab.studies.tune import run_tune
+
+    r = run_tune(
+        architecture,
+        subsystem,
+        params,
+        seed=tune_seed,
+        generations=generations,
+        population=population,
+    )
+    out = r.to_dict()
+    out["toml"] = r.to_toml()
+    return out
+
+
 def controller_step_time_s(architecture: str, n_steps: int, repeats: int = 5) -> float:
     """Wall time of one ``controller.step`` for one vehicle, s (the fastest of ``repeats``
     blocks of ``n_steps``, after a warm-up): the control law's own cost, without the plant."""
@@ -236,6 +275,8 @@ class StudyPlan:
     bench: Mapping[str, float]
     controller_steps: int
     figure_architectures: tuple[str, ...] = ARCHITECTURES
+    tune: Mapping[str, int] = field(default_factory=lambda: dict(_FULL["tune"]))
+    tune_subsystems: tuple[tuple[str, str], ...] = TUNE_SUBSYSTEMS
     architectures: tuple[str, ...] = ARCHITECTURES
     track_architectures: tuple[str, ...] = TRACK_ARCHITECTURES
 
@@ -251,6 +292,7 @@ class StudyPlan:
             "track_duration_s": self.track_duration_s,
             "bench": dict(self.bench),
             "controller_steps": self.controller_steps,
+            "tune": {**self.tune, "subsystems": [f"{a}/{b}" for a, b in self.tune_subsystems]},
             "figure_architectures": list(self.figure_architectures),
             "weights_overridden": bool(self.weights),
             "dt_s": DEFAULT_DT,
@@ -285,6 +327,7 @@ def plan_study(
         bench=dict(cfg["bench"]),
         controller_steps=int(cfg["controller_steps"]),
         figure_architectures=tuple(cfg["figure_architectures"]),
+        tune=dict(cfg["tune"]),
     )
 
 
@@ -332,6 +375,15 @@ def study_units(plan: StudyPlan):
         )
     units += [
         WorkUnit.for_study(
+            f"tune-{a}-{sub}",
+            tune_unit,
+            {"architecture": a, "subsystem": sub, "params": p, "tune_seed": s, **plan.tune},
+            study_seed=s,
+        )
+        for a, sub in plan.tune_subsystems
+    ]
+    units += [
+        WorkUnit.for_study(
             f"bench-{a}",
             bench_unit,
             {"architecture": a, **plan.bench, "controller_steps": plan.controller_steps},
@@ -358,6 +410,7 @@ class StudyValues:
     robustness: dict[str, Any]
     tracks: dict[str, Any]
     bench: dict[str, dict]
+    tunes: dict[str, dict] = field(default_factory=dict)
 
 
 def collect_values(plan: StudyPlan, values: Mapping[str, Any]) -> StudyValues:
@@ -370,6 +423,7 @@ def collect_values(plan: StudyPlan, values: Mapping[str, Any]) -> StudyValues:
         robustness={a: values[f"robustness-{a}"] for a in plan.architectures},
         tracks={a: values[f"track-{a}"] for a in plan.track_architectures},
         bench={a: values[f"bench-{a}"] for a in plan.architectures},
+        tunes={f"{a}/{sub}": values[f"tune-{a}-{sub}"] for a, sub in plan.tune_subsystems},
     )
 
 
@@ -421,6 +475,7 @@ _DATA_PATTERNS = (
     "robustness-*.parquet",
     "track-*.parquet",
     "bode-*.parquet",
+    "tuned-*.toml",
     "*.csv",
 )
 
@@ -448,6 +503,10 @@ def _data_files(
         meta = {"architecture": a, "seed": tr.seed, "attitude_filter": tr.attitude_filter}
         files[f"track-{a}-estimates.parquet"] = frame(_estimates_frame(tr), meta)
     files["bode-lqr-cascade.parquet"] = frame(sv.bode.to_frame(), sv.bode.to_dict())
+    for key, tune in sv.tunes.items():
+        files[f"tuned-{key.replace('/', '-')}.toml"] = lambda path, text=tune["toml"]: write_atomic(
+            path, text
+        )
     for name, df in tables.items():
         files[f"{name}.csv"] = frame(df)
     return files
