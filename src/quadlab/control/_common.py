@@ -18,6 +18,8 @@ __all__ = [
     "bumpless",
     "IntegratorBank",
     "INTEGRATOR_RULES",
+    "tilt_references",
+    "ControllerBase",
 ]
 
 
@@ -54,9 +56,11 @@ def tilt_references(
     on its own *inertial* axis — ``theta_x`` is the x loop's output (it asks ``ẍ = g θ_x``) and
     ``phi_y`` the y loop's (``ÿ = −g φ_y``) — and the asked accelerations are produced at the
     current heading by inverting the small-angle zero dynamics (5.30)–(5.31),
-    ``ẍ = g(θ cψ + φ sψ)``, ``ÿ = g(θ sψ − φ cψ)``. At ψ = 0 this is exactly (5.11); for a
-    turning vehicle (the 0.1 rad/s yaw ramp of Section 7.2) the x and y responses stay
-    identical instead of coupling through a rotating frame.
+    ``ẍ = g(θ cψ + φ sψ)``, ``ÿ = g(θ sψ − φ cψ)``. At ψ = 0 this is exactly (5.11). At any
+    constant heading the x and y responses are then the same as at ψ = 0; while the vehicle
+    turns (the 0.1 rad/s yaw ramp of Section 7.2) the outer loops add no coupling of their own,
+    and what remains comes from the attitude loop lagging the rotating tilt command
+    (docs/step-and-robustness.md measures it).
     """
     c, s = np.cos(psi), np.sin(psi)
     ax, ay = theta_x, -phi_y  # accelerations asked of each axis, in units of g
