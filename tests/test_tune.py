@@ -16,7 +16,7 @@ from quadlab.model.actuation import actuate
 from quadlab.model.params import VehicleParams
 from quadlab.sensors.defaults import GYRO_VARIANCE, MOCAP_POSITION_VARIANCE
 from quadlab.studies.executor import ExecutionConfig
-from quadlab.studies.step import _CASES, run_step_case
+from quadlab.studies.step import STEP_SPECS, run_step_case
 from quadlab.studies.tune import (
     DIVERGED_VIOLATION,
     actuator_margins,
@@ -182,7 +182,7 @@ def test_tuned_design_meets_the_criteria_on_the_nonlinear_loop(tuned, case):
     assert r.best.meets_criteria and r.best.feasible
     # Independently, one vehicle through run_step_case with the tuned weights.
     weights = {sub: {"Q": list(r.best.Q), "R": list(r.best.R)}}
-    m, res = run_step_case(arch, _CASES[sub], P, weights=weights)
+    m, res = run_step_case(arch, STEP_SPECS[sub], P, weights=weights)
     assert m.meets_criteria
     assert m.settling_time_s < 0.95 * 6.0 and m.overshoot_percent < 0.95 * 2.0  # the margin
     t = r.best.values
@@ -200,7 +200,7 @@ def test_tuned_design_meets_the_criteria_on_the_nonlinear_loop(tuned, case):
 def test_thesis_side_equals_run_step_case(tuned, case):
     arch, sub = case
     th = tuned[case].thesis
-    m, res = run_step_case(arch, _CASES[sub], P)
+    m, res = run_step_case(arch, STEP_SPECS[sub], P)
     assert th.values["meets_criteria"] == m.meets_criteria
     assert th.values["settling_time_s"] == m.settling_time_s
     assert th.values["overshoot_percent"] == pytest.approx(m.overshoot_percent, abs=1e-12)
@@ -343,7 +343,7 @@ def test_batched_evaluation_equals_run_step_case_for_every_subsystem(case):
         Q=[list(spec.Q), list(Qb)],
         R=[list(spec.R), list(Rb)],
     )[0]
-    m, _ = run_step_case(arch, _CASES[sub], P)
+    m, _ = run_step_case(arch, STEP_SPECS[sub], P)
     assert v["settling_time_s"] == m.settling_time_s
     assert v["overshoot_percent"] == pytest.approx(m.overshoot_percent, abs=1e-12)
     assert v["steady_state_error"] == pytest.approx(m.steady_state_error, rel=1e-12, abs=1e-15)

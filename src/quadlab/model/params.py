@@ -21,7 +21,15 @@ import numpy as np
 
 from quadlab.constants import STANDARD_GRAVITY
 
-__all__ = ["VehicleParams", "VehicleBatch", "ParameterError", "stack_params", "as_batch"]
+__all__ = [
+    "VehicleParams",
+    "VehicleBatch",
+    "ParameterError",
+    "stack_params",
+    "as_batch",
+    "load_toml",
+    "toml_value",
+]
 
 
 class ParameterError(ValueError):
@@ -187,7 +195,7 @@ class VehicleParams:
         """TOML text with a ``[vehicle]`` table that :meth:`from_toml` reads back exactly."""
         lines = ["[vehicle]"]
         for key, value in self.to_dict().items():
-            lines.append(f"{key} = {_toml_value(value)}")
+            lines.append(f"{key} = {toml_value(value)}")
         return "\n".join(lines) + "\n"
 
     def save_toml(self, path: str | Path) -> None:
@@ -346,7 +354,8 @@ def load_toml(path: str | Path) -> dict:
         raise ParameterError(f"{p}: invalid TOML: {exc}") from None
 
 
-def _toml_value(value) -> str:
+def toml_value(value) -> str:
+    """One TOML value (string, bool, number or list of them), as ``save_toml`` writes it."""
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, bool):
@@ -354,5 +363,5 @@ def _toml_value(value) -> str:
     if isinstance(value, int | float):
         return repr(float(value))
     if isinstance(value, list | tuple):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {type(value).__name__} to TOML")

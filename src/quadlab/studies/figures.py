@@ -35,12 +35,12 @@ def step_figure(study) -> plt.Figure:
     fig, axes = plt.subplots(
         2, len(subs), figsize=(3.2 * len(subs), 5.6), squeeze=False, constrained_layout=True
     )
-    from quadlab.studies.step import _CASES, _output_signal
+    from quadlab.studies.step import STEP_SPECS, step_outputs
 
     for j, sub in enumerate(subs):
         res, m = study.runs[sub], study.metrics[sub]
         s, unit = _scale(sub)
-        y = _output_signal(res, _CASES[sub])
+        y = step_outputs(res, STEP_SPECS[sub])[0]
         ax = axes[0, j]
         ax.plot(res.time, s * y, lw=1.6, label="response")
         ax.axhline(s * m.amplitude, color="k", lw=0.8, ls="--", label="reference")

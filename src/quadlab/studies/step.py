@@ -22,7 +22,18 @@ from quadlab.sim.result import SimResult
 from quadlab.sim.simulate import simulate
 from quadlab.studies.criteria import criteria_for
 
-__all__ = ["StepCase", "StepMetrics", "StepStudy", "STEP_CASES", "THESIS_STEP", "run_step_study"]
+__all__ = [
+    "StepCase",
+    "StepMetrics",
+    "StepStudy",
+    "STEP_CASES",
+    "STEP_SPECS",
+    "STATE_INDEX",
+    "THESIS_STEP",
+    "run_step_case",
+    "run_step_study",
+    "step_outputs",
+]
 
 
 @dataclass(frozen=True)
@@ -42,7 +53,8 @@ _YAW = 1.0  # rad
 _ATT = 0.1  # rad
 _RATE = 0.1  # rad/s
 
-_CASES = {
+#: How each subsystem is stepped (channel, amplitude, duration).
+STEP_SPECS = {
     "height": StepCase("height", ("ref", 2), _POS, 12.0, "m"),
     "x": StepCase("x", ("ref", 0), _POS, 12.0, "m"),
     "y": StepCase("y", ("ref", 1), _POS, 12.0, "m"),
@@ -105,8 +117,8 @@ THESIS_STEP: dict[str, dict[str, tuple[float, float, str]]] = {
     },
 }
 
-# Index into the recorded signals for each stepped output.
-_OUTPUT = {"height": 2, "x": 0, "y": 1, "yaw": 5, "roll": 3, "pitch": 4}
+#: Index into the state (3.9) of each stepped output that is a state.
+STATE_INDEX = {"height": 2, "x": 0, "y": 1, "yaw": 5, "roll": 3, "pitch": 4}
 
 
 @dataclass(frozen=True)
@@ -153,14 +165,16 @@ class StepStudy:
         }
 
 
-def _output_signal(result: SimResult, case: StepCase) -> np.ndarray:
-    x = result.states[0]
-    if case.subsystem in _OUTPUT:
-        return x[:, _OUTPUT[case.subsystem]]
+def step_outputs(result: SimResult, case: StepCase) -> np.ndarray:
+    """The stepped output of every vehicle of a run, shape (N, K): a state of (3.9), or for
+    the rate steps an Euler rate from (3.4)."""
+    if case.subsystem in STATE_INDEX:
+        return result.states[:, :, STATE_INDEX[case.subsystem]]
     from quadlab.control._common import euler_rates
 
-    col = 0 if case.subsystem == "roll-rate" else 1
-    return euler_rates(x)[:, col]
+    n, k, _ = result.states.shape
+    rates = euler_rates(np.ascontiguousarray(result.states).reshape(n * k, 12)).reshape(n, k, 3)
+    return rates[:, :, 0 if case.subsystem == "roll-rate" else 1]
 
 
 def run_step_case(
@@ -180,7 +194,7 @@ def run_step_case(
     else:
         ctrl.inner_override = {key: case.amplitude}
     res = simulate(ctrl, params, step_reference(target), case.duration_s)
-    y = _output_signal(res, case)
+    y = step_outputs(res, case)[0]
     info = step_metrics(res.time, y, case.amplitude, initial=0.0)
     crit = criteria_for(case.subsystem)
     tail = res.time >= res.time[-1] - 0.5
@@ -230,6 +244,6 @@ def run_step_study(
     metrics, runs = {}, {}
     for sub in STEP_CASES[architecture]:
         metrics[sub], runs[sub] = run_step_case(
-            architecture, _CASES[sub], params, dt, weights, integrator
+            architecture, STEP_SPECS[sub], params, dt, weights, integrator
         )
     return StepStudy(architecture, metrics, runs)

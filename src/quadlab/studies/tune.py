@@ -11,8 +11,9 @@ one architecture; ``docs/tuning.md`` has the method, the cost and the results.
    * time scale ``τ = t_s,max / 4``: the Chapter 7 settling limit (:func:`criteria_for`) is four
      time constants of a first-order response (2 % band);
    * a state whose k-th derivative of the output it is, ``y⁽ᵏ⁾ = b·x_i`` (read off ``C Aᵏ``), may
-     reach ``x_max = A / (τᵏ |b|)``, A the step amplitude of :data:`~quadlab.studies.step._CASES`;
-     the integrator ``ζ`` of (4.18) may reach ``A·τ`` (the area under a first-order error);
+     reach ``x_max = A / (τᵏ |b|)``, A the step amplitude of
+     :data:`~quadlab.studies.step.STEP_SPECS`; the integrator ``ζ`` of (4.18) may reach
+     ``A·τ`` (the area under a first-order error);
    * an input that is a physical actuator at hover may use its whole margin to the PWM range
      (:func:`actuator_margins`): thrust ``u_z`` the collective margin ΔT (N); a moment its
      margin through the mixing matrix (3.8) (N·m); a feedback-linearized virtual input the same
@@ -65,12 +66,11 @@ import numpy as np
 
 from quadlab.analysis.step_metrics import step_metrics
 from quadlab.constants import DEFAULT_DT
-from quadlab.control._common import euler_rates
 from quadlab.control.designs import SUBSYSTEMS, SubsystemSpec, design_architecture
 from quadlab.control.factory import make_controller
 from quadlab.control.lqr import DesignError, lqrd
 from quadlab.model.actuation import hover, thrust_limits
-from quadlab.model.params import VehicleParams, _toml_value
+from quadlab.model.params import VehicleParams, toml_value
 from quadlab.sensors.defaults import (
     ACCEL_VARIANCE,
     GYRO_VARIANCE,
@@ -78,12 +78,11 @@ from quadlab.sensors.defaults import (
     MOCAP_POSITION_VARIANCE,
 )
 from quadlab.sim.references import step_reference
-from quadlab.sim.result import SimResult
 from quadlab.sim.simulate import simulate
 from quadlab.studies.criteria import criteria_for
 from quadlab.studies.executor import ExecutionConfig, make_units, run_units
 from quadlab.studies.progress import NullProgress, ProgressSink
-from quadlab.studies.step import _CASES, _OUTPUT, STEP_CASES, StepCase
+from quadlab.studies.step import STEP_CASES, STEP_SPECS, StepCase, step_outputs
 
 __all__ = [
     "DEFAULT_GENERATIONS",
@@ -279,7 +278,7 @@ def _input_limit(label: str, r: int, p: VehicleParams, amp: float, tau: float):
         v, axis = torque[label]
         return v, f"{axis} moment margin to the PWM range via the mixing (3.8) (N·m)"
     if label in ("theta", "phi"):
-        inner = _CASES["pitch" if label == "theta" else "roll"].amplitude
+        inner = STEP_SPECS["pitch" if label == "theta" else "roll"].amplitude
         return inner, "the inner loop's verified step (Chapter 7 attitude case) (rad)"
     virtual = {
         "v_phi": (dphi, p.Ix),
@@ -320,7 +319,7 @@ def bryson_limits(
     """
     spec = _spec(architecture, subsystem)
     p = VehicleParams.ardrone2() if params is None else params
-    case = _CASES[subsystem]
+    case = STEP_SPECS[subsystem]
     amp = abs(case.amplitude)
     tau = criteria_for(subsystem).settling_time_s / 4.0
     base = spec.model(p)
@@ -537,7 +536,7 @@ def judge_step(
     if diverged or overshoot_percent is None:
         return False, DIVERGED_VIOLATION
     crit = criteria_for(subsystem)
-    case = _CASES[subsystem]
+    case = STEP_SPECS[subsystem]
     keep = 1.0 - margin
     ts_lim = keep * crit.settling_time_s
     os_lim = keep * crit.overshoot_percent
@@ -585,15 +584,6 @@ def _set_up_step(ctrl, case: StepCase) -> np.ndarray:
     return target
 
 
-def _step_outputs(result: SimResult, case: StepCase) -> np.ndarray:
-    """The stepped output of every vehicle, (N, K): ``step._output_signal`` for a batch."""
-    if case.subsystem in _OUTPUT:
-        return result.states[:, :, _OUTPUT[case.subsystem]]
-    N, K, _ = result.states.shape
-    rates = euler_rates(np.ascontiguousarray(result.states).reshape(N * K, 12)).reshape(N, K, 3)
-    return rates[:, :, 0 if case.subsystem == "roll-rate" else 1]
-
-
 def _failed(reason: str) -> dict:
     return {
         "designed": False,
@@ -631,7 +621,7 @@ def evaluate_candidates(
     controller of ``architecture`` is built for the nominal ``params`` and its gain of
     ``subsystem`` replaced by the ``(N, n)`` stack of the candidates' ``lqrd`` gains (the other
     subsystems keep the thesis design). The step is that of
-    :data:`~quadlab.studies.step._CASES`, true state fed back, as
+    :data:`~quadlab.studies.step.STEP_SPECS`, true state fed back, as
     :func:`~quadlab.studies.step.run_step_case` runs and measures it.
 
     Parameters
@@ -663,7 +653,7 @@ def evaluate_candidates(
     spec = _spec(architecture, subsystem)
     if len(Q) != len(R):
         raise ValueError(f"Q and R must list the same candidates, got {len(Q)} and {len(R)}")
-    case = _CASES[subsystem]
+    case = STEP_SPECS[subsystem]
     nominal = design_architecture(architecture, params, dt)[subsystem]
     base = spec.model(params)
     sigma = noise_std(base.state_labels, dt)
@@ -687,7 +677,7 @@ def evaluate_candidates(
     target = _set_up_step(ctrl, case)
     n = len(designs)
     res = simulate(ctrl, params, step_reference(target), case.duration_s, x0=np.zeros((n, 12)))
-    y = _step_outputs(res, case)
+    y = step_outputs(res, case)
     info = step_metrics(res.time, y, case.amplitude, initial=0.0)
     tail = res.time >= res.time[-1] - _TAIL_S
     sse = np.mean(case.amplitude - y[:, tail], axis=1)
@@ -863,8 +853,8 @@ class TuneResult:
             f"settling {'never' if ts is None else f'{ts:.2f} s'}; "
             f"cost {b.cost:.3f} (thesis design = 1)",
             f"[design.{self.architecture}.{self.subsystem}]",
-            f"Q = {_toml_value(list(b.Q))}",
-            f"R = {_toml_value(list(b.R))}",
+            f"Q = {toml_value(list(b.Q))}",
+            f"R = {toml_value(list(b.R))}",
         ]
         return "\n".join(lines) + "\n"
 
