@@ -32,8 +32,10 @@ P = VehicleParams.ardrone2()
 
 def _metrics(t, y, amp):
     m = step_metrics(t, y, amp, initial=0.0)
-    return {"overshoot_percent": round(float(m.overshoot_percent), 2),
-            "settling_time_s": round(float(m.settling_time_s), 2)}
+    return {
+        "overshoot_percent": round(float(m.overshoot_percent), 2),
+        "settling_time_s": round(float(m.settling_time_s), 2),
+    }
 
 
 def table_7_19_search() -> dict:
@@ -52,9 +54,11 @@ def table_7_19_search() -> dict:
     for perm in set(itertools.permutations(spec.Q)):
         Q, R = np.diag(perm), np.eye(1)
         Ad, Bd, *_ = zoh_cost(A, B, Q, R, 0.01)
-        for method, E in (("lqrd", lqrd(A, B, Q, R, 0.01)[2]),
-                          ("dlqr-zoh", dlqr(Ad, Bd, Q, R)[2]),
-                          ("lqr-exp", np.exp(lqr(A, B, Q, R)[2] * 0.01))):
+        for method, E in (
+            ("lqrd", lqrd(A, B, Q, R, 0.01)[2]),
+            ("dlqr-zoh", dlqr(Ad, Bd, Q, R)[2]),
+            ("lqr-exp", np.exp(lqr(A, B, Q, R)[2] * 0.01)),
+        ):
             best = min(best, (distance(E), method, list(perm)), key=lambda b: b[0])
     return {"closest_distance": round(best[0], 5), "method": best[1], "Q_order": best[2]}
 
@@ -107,8 +111,10 @@ def lqr_cascade_heavy_height() -> dict:
         if m_ff is not None:
             c.params = replace(P, m=m_ff)  # only the m·g trim of (5.1) reads params.m here
         r = simulate(c, plant, robustness_reference(), 15.0)
-        out[label] = {**_metrics(r.time, r.states[0, :, 2], 3.0),
-                      "min_z_m": round(float(r.states[0, :, 2].min()), 3)}
+        out[label] = {
+            **_metrics(r.time, r.states[0, :, 2], 3.0),
+            "min_z_m": round(float(r.states[0, :, 2].min()), 3),
+        }
     return out
 
 
@@ -119,8 +125,9 @@ def fl_static_yaw_ramp() -> dict:
     for label, yaw in (("without yaw ramp", Step(0.0)), ("with yaw ramp", Ramp(0.1))):
         ref = AxisReference(Step(3.0), Step(3.0), Step(3.0), yaw)
         r = simulate(make_controller("fl-static", P), P, ref, 15.0)
-        out[label] = {ax: _metrics(r.time, r.states[0, :, j], 3.0)
-                      for ax, j in (("x", 0), ("y", 1))}
+        out[label] = {
+            ax: _metrics(r.time, r.states[0, :, j], 3.0) for ax, j in (("x", 0), ("y", 1))
+        }
     return out
 
 
@@ -146,13 +153,19 @@ def fl_cascade_true_acceleration() -> dict:
     ms, js = (0.5,), (0.25, 1.0)
     plant = grid_plant(P, ms, js)
     out = {}
-    for label, fb in (("model acceleration", None), ("true acceleration", _TrueAcceleration(plant))):
-        r = simulate(make_controller("fl-cascade", P), plant, robustness_reference(), 15.0,
-                     feedback=fb)
+    feedbacks = (("model acceleration", None), ("true acceleration", _TrueAcceleration(plant)))
+    for label, fb in feedbacks:
+        r = simulate(
+            make_controller("fl-cascade", P), plant, robustness_reference(), 15.0, feedback=fb
+        )
         cells = [analyse_cell(r, k) for k in range(len(js))]
-        out[label] = {f"mass x0.5, inertia x{j:g}": {"behaviour": c["behaviour"],
-                                                     "meets_criteria": c["meets_criteria"]}
-                      for j, c in zip(js, cells, strict=True)}
+        out[label] = {
+            f"mass x0.5, inertia x{j:g}": {
+                "behaviour": c["behaviour"],
+                "meets_criteria": c["meets_criteria"],
+            }
+            for j, c in zip(js, cells, strict=True)
+        }
     return out
 
 
@@ -160,11 +173,13 @@ def main() -> None:
     results = {
         "design.md: Table 7.19 search": table_7_19_search(),
         "step-and-robustness.md: linearized cascade, fl-static x step": (
-            linearized_cascade_integrators()),
+            linearized_cascade_integrators()
+        ),
         "step-and-robustness.md: lqr-cascade height at mass x1.5": lqr_cascade_heavy_height(),
         "step-and-robustness.md: fl-static 3 m steps and the yaw ramp": fl_static_yaw_ramp(),
         "controllers.md: fl-cascade mass x0.5 with true acceleration": (
-            fl_cascade_true_acceleration()),
+            fl_cascade_true_acceleration()
+        ),
     }
     json.dump(results, sys.stdout, indent=2)
     sys.stdout.write("\n")
