@@ -83,7 +83,7 @@ THRUST_MIN_N = 1e-3
 _GX, _GY, _GH, _GYAW, _GROLL, _GPITCH, _GRR, _GPR = range(8)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _euler_rates(phi, theta, p, q, r):  # pragma: no cover - compiled
     """Eq. (3.4): ``(φ̇, θ̇, ψ̇)``, as :func:`quadlab.control._common.euler_rates`
     (sines and cosines by the model's :func:`~quadlab.model.dynamics.sincos`, tan θ = sin/cos)."""
@@ -94,7 +94,7 @@ def _euler_rates(phi, theta, p, q, r):  # pragma: no cover - compiled
     return p + a * tt, q * cf - r * sf, a / ct
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _integrate(i, col, y, zeta, held, y_prev, started, dt, backward):  # pragma: no cover
     """One integrator of :class:`~quadlab.control._common.IntegratorBank`: ζ += dt·(r − y)."""
     if started[i]:
@@ -103,7 +103,7 @@ def _integrate(i, col, y, zeta, held, y_prev, started, dt, backward):  # pragma:
     y_prev[i, col] = y
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tilt(theta_x, phi_y, psi):  # pragma: no cover - compiled
     """:func:`quadlab.control._common.tilt_references`: ``(θ_ref, φ_ref)``."""
     s, c = sincos(psi)
@@ -112,7 +112,7 @@ def _tilt(theta_x, phi_y, psi):  # pragma: no cover - compiled
     return c * ax + s * ay, s * ax - c * ay
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fallback(x, i, r0, r1, r2, FB, prm, u):  # pragma: no cover - compiled
     """Level-and-hover command of the FL controllers (nominal hover thrust, attitude PD)."""
     u[i, 0] = prm[0] * prm[1]
@@ -121,7 +121,7 @@ def _fallback(x, i, r0, r1, r2, FB, prm, u):  # pragma: no cover - compiled
     u[i, 3] = -prm[4] * FB[2, 1] * r2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _row_or_zeros(x, i, zero):  # pragma: no cover - compiled
     """Row ``i`` of ``x`` (N, 12) as a 12-tuple, or twelve zeros (where the law is not
     evaluated: the FL laws' safe fallback)."""
@@ -133,7 +133,7 @@ def _row_or_zeros(x, i, zero):  # pragma: no cover - compiled
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lqr_single(i, G, gi, zeta, held, y_prev, started, x, ref, prm, u):  # pragma: no cover
     dt, bw = prm[5], prm[6] != 0.0
     # integrators ("x", "y", "z", "psi")
@@ -181,7 +181,7 @@ def _lqr_single(i, G, gi, zeta, held, y_prev, started, x, ref, prm, u):  # pragm
     started[i] = True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lqr_cascade(i, G, gi, zeta, held, y_prev, started, x, ref, ovr, prm, u):  # pragma: no cover
     dt, bw = prm[5], prm[6] != 0.0
     # integrators ("x", "y", "z", "psi", "phi", "theta")
@@ -218,7 +218,7 @@ def _lqr_cascade(i, G, gi, zeta, held, y_prev, started, x, ref, ovr, prm, u):  #
     started[i] = True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apply4(alpha, beta, v0, v1, v2, v3):  # pragma: no cover - compiled
     """``α + β v`` for a 4-input law, row by row, summed as NumPy's ``einsum`` sums a row of
     four (even and odd terms apart, then together), so both give the same bits."""
@@ -231,7 +231,7 @@ def _apply4(alpha, beta, v0, v1, v2, v3):  # pragma: no cover - compiled
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apply3(alpha, beta, v0, v1, v2):  # pragma: no cover - compiled
     """``α + β v`` for a 3-input law, summed in ``einsum``'s order (see :func:`_apply4`)."""
     b0, b1, b2 = beta
@@ -242,7 +242,7 @@ def _apply3(alpha, beta, v0, v1, v2):  # pragma: no cover - compiled
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fl_static(i, integral, G, gi, FB, zeta, held, y_prev, started, x, ref, ovr, prm, u):
     # pragma: no cover - compiled
     dt, bw = prm[5], prm[6] != 0.0
@@ -314,7 +314,7 @@ def _fl_static(i, integral, G, gi, FB, zeta, held, y_prev, started, x, ref, ovr,
     return bad
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fl_dynamic(
     i, G, gi, FB, zeta, held, y_prev, started, comp, x, acc, jerk, use_aj, ref, prm, u
 ):  # pragma: no cover - compiled
@@ -371,7 +371,7 @@ def _fl_dynamic(
     return bad
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fl_cascade(
     i, G, gi, FB, zeta, held, y_prev, started, comp, x, acc, use_acc, ref, ovr, prm, u
 ):  # pragma: no cover - compiled

@@ -42,6 +42,9 @@ _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
 
 
+# Not ``inline="always"``: Numba's IR inlining re-types the polynomial at every call site, and
+# the RK4 step has twelve (9.2 CPU s to compile ``rk4_zoh_rows_scratch``, 1.7 s without); LLVM
+# inlines this small function by itself, so the lanes still vectorize and the bits are the same.
 @njit(cache=True, error_model="numpy")
 def sincos(x):  # pragma: no cover - compiled
     """``(sin x, cos x)`` of a float ``x`` (rad), branch-free so that LLVM vectorizes it.
@@ -83,7 +86,7 @@ def sincos(x):  # pragma: no cover - compiled
     return s, c
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def dynamics_row(
     x6, x7, x8, phi, th, psi, p, q, r, T, tau_phi, tau_theta, tau_psi, m, Ix, Iy, Iz, g
 ):  # pragma: no cover - compiled

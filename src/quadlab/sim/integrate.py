@@ -125,7 +125,7 @@ def rk4_zoh_rows(x, u, m, Ix, Iy, Iz, g, h, n_sub, out):  # pragma: no cover - c
     rk4_zoh_rows_scratch(x, u, m, Ix, Iy, Iz, g, h, n_sub, out, k1, k2, k3, k4, xs)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_step_row(
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11, T, t1, t2, t3, m, Ix, Iy, Iz, g, h
 ):  # fmt: skip  # pragma: no cover - compiled

@@ -62,7 +62,7 @@ def actuation_arrays(batch) -> tuple[np.ndarray, ...]:
     )  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mat4(M, i, v):  # pragma: no cover - compiled
     """``M[i] @ v`` for a 4-vector, each row summed as ``einsum`` does (even, odd, then both)."""
     r0 = (M[i, 0, 0] * v[0] + M[i, 0, 2] * v[2]) + (M[i, 0, 1] * v[1] + M[i, 0, 3] * v[3])
@@ -72,7 +72,7 @@ def _mat4(M, i, v):  # pragma: no cover - compiled
     return r0, r1, r2, r3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rotor(r, i, j, lo_, hi_, poly, pwm_min, pwm_max):  # pragma: no cover - compiled
     """Rotor ``j`` of vehicle ``i``: requested thrust ``r`` (N) → ``(saturated, thrust, PWM %)``
     by (A.3)."""
@@ -226,7 +226,7 @@ _A_SAT = _A_PWM + 4  # 4 rows out: 1.0 where the rotor saturated
 _A_ROWS = _A_SAT + 4
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _mat4_lane(W, base, v, c0, c1, c2, c3):  # pragma: no cover - compiled
     """:func:`_mat4` for lane ``v``: the 4 × 4 matrix at rows ``base`` … ``base + 15``."""
     L = LANES
@@ -241,7 +241,7 @@ def _mat4_lane(W, base, v, c0, c1, c2, c3):  # pragma: no cover - compiled
     return r0, r1, r2, r3
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rotor_lane(W, j, v, r, pwm_min, pwm_max):  # pragma: no cover - compiled
     """:func:`_rotor` for rotor ``j`` of lane ``v``, branch-free (both roots of (A.3) computed,
     the valid one selected: the same bits); writes PWM and saturation, returns the thrust."""
