@@ -67,7 +67,9 @@ def rk4_fx_rows_scratch(
                 w[i, j] = u[i, j]
     half = 0.5 * h
     sixth = h / 6.0
-    out[:, :] = x
+    for i in range(n):  # a loop, not ``out[:, :] = x``: that one compiles a shape check's error
+        for j in range(12):  # message (about 3 CPU s on the first run)
+            out[i, j] = x[i, j]
     for _ in range(n_sub):
         dynamics_fx_rows(out, w, m, Ix, Iy, Iz, g, kd, k1)
         for i in range(n):

@@ -46,6 +46,14 @@ BLOCK_DONE = -1
 
 
 @njit(cache=True)
+def _copy_rows(dst, src):  # pragma: no cover - compiled
+    """``dst[:, :] = src`` as a loop (the slice form compiles a shape check's error message)."""
+    for i in range(dst.shape[0]):
+        for j in range(dst.shape[1]):
+            dst[i, j] = src[i, j]
+
+
+@njit(cache=True)
 def _control_sample(
     k, kind, G, FB, ovr, prm, zeta, held, y_prev, comp, started, xh, acc, jerk, use_aux, ref,
     times, unmix, mix, lo, hi, poly, pwm_min, pwm_max, u, flag, u_hold, f_hold,
@@ -223,7 +231,7 @@ def run_estimated_block(
             bias_new,
         )  # fmt: skip
         if imu_noise:
-            bias[:, :] = bias_new
+            _copy_rows(bias, bias_new)
         # 2. the rest of the period, divergence
         rk4_fx_rows_scratch(
             x_mid, ua, motor, m, Ix, Iy, Iz, g, kd, tau, h, n_sub - n_mid, x_next, w1, w2, w3,
@@ -255,7 +263,7 @@ def run_estimated_block(
             bias_new,
         )  # fmt: skip
         if imu_noise:
-            bias[:, :] = bias_new
+            _copy_rows(bias, bias_new)
         magnetometer_measure_rows(x, z_mag[bg], mag_noise, mag_field, mag_bias, mag_sd, mag_last)
         for i in range(n):
             for j in range(3):
