@@ -9,6 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from quadlab.bench import (
+    STUDY_FIGURES,
     TARGETS,
     _numpy_dynamics,
     judge_targets,
@@ -41,7 +42,7 @@ def test_targets_are_judged_in_the_right_direction():
     verdicts = judge_targets(figures)
     assert {k: v.value for k, v in verdicts.items()} == figures
     met = {k: v.met for k, v in verdicts.items()}
-    assert set(met) == set(TARGETS)
+    assert set(met) == set(TARGETS) - set(STUDY_FIGURES)  # the study timings were not measured
     assert met == {
         "single_true_state_rt": True,
         "single_estimated_rt": False,
@@ -122,3 +123,47 @@ def test_report_takes_the_slowest_architecture_and_the_worst_latency():
     )  # fmt: skip
     assert with_rotorpy.ratios.single_true_state_vs_rotorpy == pytest.approx(3.0)
     assert with_rotorpy.to_dict()["baseline"]["rotorpy"] == {"single_rt": 300.0, "note": "n"}
+
+
+def test_study_timings_order_and_first_run_figure(tmp_path):
+    """``measure_study`` runs the first quick study on an empty kernel cache, then the cached one,
+    then the full study twice, all on one new cache (a recorded fake runner; no timing)."""
+    from quadlab.bench_study import measure_study
+
+    calls = []
+    walls = iter([41.0, 15.0, 60.0, 33.0])
+
+    def run(args, env):
+        calls.append((list(args), env["NUMBA_CACHE_DIR"], env["OPENBLAS_NUM_THREADS"]))
+        return next(walls)
+
+    t = measure_study(run=run)
+    assert [c[0][:2] for c in calls] == [["study", "--quick"]] * 2 + [["study", "--out"]] * 2
+    assert all(c[0][-1] == "--json" for c in calls)
+    assert len({c[1] for c in calls}) == 1 and all(c[2] == "1" for c in calls)
+    assert (t.quick_first_run_s, t.quick_s, t.full_s) == (41.0, 15.0, 33.0)
+    assert t.first_run_compile_s == 26.0
+    verdicts = judge_targets(dict.fromkeys(TARGETS, 1.0) | t.figures())
+    assert {k: verdicts[k].met for k in t.figures()} == {
+        "study_full_s": False,
+        "study_quick_s": False,
+        "first_run_compile_s": False,
+    }
+
+
+def test_study_timings_are_judged_only_when_measured():
+    figures = {k: 1.0 for k in TARGETS if k not in STUDY_FIGURES}
+    assert set(judge_targets(figures)) == set(figures)
+
+
+def test_a_failing_study_run_is_reported(monkeypatch):
+    import subprocess
+
+    from quadlab import bench_study
+
+    def fake_run(cmd, **kw):
+        return subprocess.CompletedProcess(cmd, 3, "", "one\ntwo\nboom: the reason\n")
+
+    monkeypatch.setattr(bench_study.subprocess, "run", fake_run)
+    with pytest.raises(RuntimeError, match="failed \\(3\\).*boom: the reason"):
+        bench_study.run_command(["study", "--quick"], {})

@@ -26,7 +26,8 @@ kernels; wall-clock, so figures from a shared machine vary — nothing is conclu
 * ``baseline`` — a plain NumPy RK4 of the same 12-state model (one vehicle × real time and batch
   plant-steps/s, plant only), ``ahrs``'s Madgwick (if installed) and rotorpy (if installed:
   ``pip install 'quadlab[bench]'``), with the ratios of quadlab's figures to them;
-* ``machine`` — CPU model, cores, load, versions.
+* ``machine`` — CPU model, cores, load, versions;
+* ``study`` (``run_bench(study=True)``) — whole ``quadlab study`` runs, :mod:`quadlab.bench_study`.
 
 The compiled paths are what :func:`quadlab.sim.simulate.simulate` runs by default: one vehicle
 single-threaded; a batch of at least ``quadlab.sim.loop.LANES_MIN_BATCH`` vehicles in SIMD lanes
@@ -47,6 +48,7 @@ from typing import Any
 
 import numpy as np
 
+from quadlab.bench_study import STUDY_FIGURES, StudyTimes, measure_study
 from quadlab.constants import ARCHITECTURES, DEFAULT_DT, DEFAULT_SUBSTEP
 from quadlab.control.factory import make_controller
 from quadlab.model.params import VehicleParams, as_batch, stack_params
@@ -83,9 +85,10 @@ TARGETS = {
     "madgwick_batch_per_s": (5e6, "min"),
     "control_step_us.p50": (20.0, "max"),
     "control_step_us.p99": (50.0, "max"),
+    "study_full_s": (30.0, "max"),  # these three only with the study timings (bench_study)
+    "study_quick_s": (8.0, "max"),
+    "first_run_compile_s": (20.0, "max"),
 }
-
-
 def _best(fn: Callable[[], object], repeat: int) -> float:
     fn()  # warm-up: Numba cache load / compile, first-touch of buffers
     best = math.inf
@@ -315,14 +318,8 @@ def _numpy_dynamics(x, u, m, Ix, Iy, Iz, g):
     """Eqs. (3.11)–(3.13) in plain vectorized NumPy (the baseline a user would write)."""
     phi, th, psi = x[:, 3], x[:, 4], x[:, 5]
     p, q, r = x[:, 9], x[:, 10], x[:, 11]
-    sf, cf, st, ct, sp, cp = (
-        np.sin(phi),
-        np.cos(phi),
-        np.sin(th),
-        np.cos(th),
-        np.sin(psi),
-        np.cos(psi),
-    )
+    sf, cf, st = np.sin(phi), np.cos(phi), np.sin(th)
+    ct, sp, cp = np.cos(th), np.sin(psi), np.cos(psi)
     a = u[:, 0] / m
     out = np.empty_like(x)
     out[:, 0:3] = x[:, 6:9]
@@ -506,6 +503,7 @@ class BenchReport:
     baseline: Baseline
     settings: BenchSettings
     machine: MachineInfo
+    study: StudyTimes | None = None
 
     @property
     def single_true_state_rt(self) -> float:
@@ -552,6 +550,7 @@ class BenchReport:
             "madgwick_batch_per_s": self.madgwick.madgwick_batch_per_s,
             "control_step_us.p50": lat.p50,
             "control_step_us.p99": lat.p99,
+            **(self.study.figures() if self.study is not None else {}),
         }
 
     @property
@@ -573,6 +572,7 @@ class BenchReport:
                 "ratios": asdict(self.ratios),
             },
             "targets": {k: asdict(v) for k, v in self.targets.items()},
+            **({"study": self.study.to_dict()} if self.study is not None else {}),
             "settings": asdict(self.settings),
             "machine": asdict(self.machine),
         }
@@ -588,8 +588,10 @@ def run_bench(
     periods: int = 3000,
     repeat: int = 3,
     progress: Callable[[str], None] | None = None,
+    study: bool = False,
 ) -> BenchReport:
-    """Every figure of the module docstring (:class:`BenchReport`)."""
+    """Every figure of the module docstring (:class:`BenchReport`); with ``study``, also the
+    wall times of whole ``quadlab study`` runs (:mod:`quadlab.bench_study`, a few minutes)."""
     say = progress or (lambda msg: None)
     for name, v in (("single_s", single_s), ("estimated_s", estimated_s), ("batch_s", batch_s)):
         if not (math.isfinite(v) and v > 0):
@@ -622,13 +624,17 @@ def run_bench(
     settings = BenchSettings(
         single_s, estimated_s, batch, batch_s, periods, repeat, DEFAULT_DT, DEFAULT_SUBSTEP
     )
-    return BenchReport(per, mad, baseline, settings, machine_info())
+    times = measure_study(say) if study else None
+    return BenchReport(per, mad, baseline, settings, machine_info(), times)
 
 
 def judge_targets(figures: dict[str, float]) -> dict[str, TargetVerdict]:
-    """Each figure of :data:`TARGETS` (``figures`` by the same names) against its target."""
+    """Each figure of :data:`TARGETS` that ``figures`` has (by the same names) against its
+    target; the study timings are judged only when they were measured."""
     res = {}
     for key, (target, kind) in TARGETS.items():
+        if key not in figures and key in STUDY_FIGURES:
+            continue
         v = figures[key]
         met = v >= target if kind == "min" else v <= target
         res[key] = TargetVerdict(v, target, bool(met))

@@ -233,12 +233,24 @@ def bench(
     ] = None,
     batch: Annotated[int, typer.Option(help="Vehicles in the batched run.")] = 10_000,
     quick: Annotated[
-        bool, typer.Option("--quick", help="Shorter runs (noisier figures), for a smoke test.")
+        bool,
+        typer.Option(
+            "--quick", help="Shorter runs (noisier figures), for a smoke test; no study timings."
+        ),
+    ] = False,
+    no_study: Annotated[
+        bool,
+        typer.Option(
+            "--no-study",
+            help="Skip the timings of whole `quadlab study` runs (first run with an empty "
+            "kernel cache, --quick, full: a few minutes).",
+        ),
     ] = False,
     json: JsonOpt = False,
 ) -> None:
     """Speed beside a plain NumPy RK4 (and rotorpy if installed): × real time with true state and
-    with the estimators, batch plant-steps/s, Madgwick samples/s, control-step latency."""
+    with the estimators, batch plant-steps/s, Madgwick samples/s, control-step latency, and the
+    wall time of whole study runs (the first one after install too)."""
     # Imported here: the numerical stack loads when the command runs: quadlab --help stays light.
     from threadpoolctl import threadpool_limits
 
@@ -263,11 +275,20 @@ def bench(
                 architectures=names,
                 batch=batch,
                 progress=lambda msg: io.stderr.print(f"[dim]{msg} …[/]"),
+                study=not (quick or no_study),
                 **kw,
             ).to_dict()
     except ValueError as exc:
         fail(exc)
-    out["command"] = "quadlab bench" + (" --quick" if quick else "") + f" --batch {batch}"
+    except RuntimeError as exc:  # a timed study run failed: one line, exit code 1
+        io.print_error(exc)
+        raise typer.Exit(code=1) from None
+    out["command"] = (
+        "quadlab bench"
+        + (" --quick" if quick else "")
+        + (" --no-study" if no_study else "")
+        + f" --batch {batch}"
+    )
     if json:
         io.print_json(out)
         return

@@ -1,0 +1,112 @@
+"""Wall time of ``quadlab study`` and of its first run after install, for ``quadlab bench``.
+
+Each figure is a whole command in a fresh interpreter, timed from outside (interpreter start,
+imports, the sweep on the local pool, the report), as a user waits for it:
+
+* ``quick_first_run_s`` — ``quadlab study --quick`` with an empty Numba cache
+  (``NUMBA_CACHE_DIR`` set to a new directory): every kernel the quick study needs is compiled;
+* ``quick_s`` — the same command again on that cache (the kernels are loaded);
+* ``first_run_compile_s`` — their difference: what the first run after install costs extra;
+* ``full_s`` — ``quadlab study`` on that cache, the second of two runs (the first compiles the
+  kernels only the full study needs, the batch kernel in SIMD lanes of its benchmark units).
+
+All runs use ``OPENBLAS_NUM_THREADS=1`` and write into a temporary directory that is removed
+afterwards. Wall-clock figures: nothing is concluded from them but whether they meet the
+targets of :data:`quadlab.bench.TARGETS`.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["STUDY_FIGURES", "StudyTimes", "measure_study", "run_command"]
+
+#: The names of :meth:`StudyTimes.figures` (targets in :data:`quadlab.bench.TARGETS`).
+STUDY_FIGURES = ("study_full_s", "study_quick_s", "first_run_compile_s")
+
+#: Longest any one run may take, s (the full study takes well under a minute on 2 cores).
+TIMEOUT_S = 1200.0
+_CLI = ("-c", "import sys; from quadlab.cli import main; sys.argv[0] = 'quadlab'; main()")
+
+
+@dataclass(frozen=True)
+class StudyTimes:
+    """Wall times of whole ``quadlab study`` commands, s (module docstring)."""
+
+    full_s: float
+    quick_s: float
+    quick_first_run_s: float
+
+    @property
+    def first_run_compile_s(self) -> float:
+        return self.quick_first_run_s - self.quick_s
+
+    def figures(self) -> dict[str, float]:
+        """The figures :data:`quadlab.bench.TARGETS` names."""
+        return {
+            "study_full_s": self.full_s,
+            "study_quick_s": self.quick_s,
+            "first_run_compile_s": self.first_run_compile_s,
+        }
+
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "full_s": self.full_s,
+            "quick_s": self.quick_s,
+            "quick_first_run_s": self.quick_first_run_s,
+            "first_run_compile_s": self.first_run_compile_s,
+        }
+
+
+def run_command(args: Sequence[str], env: dict[str, str]) -> float:
+    """Run ``quadlab ARGS`` in a new interpreter; its wall time, s. Raises ``RuntimeError`` with
+    the end of its stderr if it fails or outlasts :data:`TIMEOUT_S`."""
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(
+            [sys.executable, *_CLI, *args],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=TIMEOUT_S,
+            check=False,
+        )
+    except subprocess.TimeoutExpired as exc:
+        raise RuntimeError(f"quadlab {' '.join(args)} took over {TIMEOUT_S:.0f} s") from exc
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        tail = proc.stderr.strip().splitlines()[-3:]
+        raise RuntimeError(f"quadlab {' '.join(args)} failed ({proc.returncode}): {tail}")
+    return wall
+
+
+def measure_study(
+    progress: Callable[[str], None] | None = None,
+    run: Callable[[Sequence[str], dict[str, str]], float] = run_command,
+) -> StudyTimes:
+    """The four runs of the module docstring, in that order, on one new Numba cache."""
+    say = progress or (lambda msg: None)
+    with tempfile.TemporaryDirectory(prefix="quadlab-bench-") as tmp:
+        root = Path(tmp)
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "NUMBA_CACHE_DIR": str(root / "numba")}
+
+        def study(name: str, *extra: str) -> float:
+            return run(["study", *extra, "--out", str(root / name), "--json"], env)
+
+        say("quadlab study --quick, empty kernel cache (first run after install)")
+        first = study("quick-first", "--quick")
+        say("quadlab study --quick, cached kernels")
+        quick = study("quick", "--quick")
+        say("quadlab study, compiling the kernels only the full study needs")
+        study("full-first")
+        say("quadlab study, cached kernels")
+        full = study("full")
+    return StudyTimes(full_s=full, quick_s=quick, quick_first_run_s=first)
