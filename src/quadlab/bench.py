@@ -89,6 +89,8 @@ TARGETS = {
     "study_quick_s": (8.0, "max"),
     "first_run_compile_s": (20.0, "max"),
 }
+
+
 def _best(fn: Callable[[], object], repeat: int) -> float:
     fn()  # warm-up: Numba cache load / compile, first-touch of buffers
     best = math.inf
@@ -590,8 +592,7 @@ def run_bench(
     progress: Callable[[str], None] | None = None,
     study: bool = False,
 ) -> BenchReport:
-    """Every figure of the module docstring (:class:`BenchReport`); with ``study``, also the
-    wall times of whole ``quadlab study`` runs (:mod:`quadlab.bench_study`, a few minutes)."""
+    """Every figure of the module docstring (:class:`BenchReport`); ``study``: the study too."""
     say = progress or (lambda msg: None)
     for name, v in (("single_s", single_s), ("estimated_s", estimated_s), ("batch_s", batch_s)):
         if not (math.isfinite(v) and v > 0):
