@@ -23,7 +23,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 __all__ = ["STUDY_FIGURES", "StudyTimes", "measure_study", "run_command"]
@@ -57,12 +57,7 @@ class StudyTimes:
         }
 
     def to_dict(self) -> dict[str, float]:
-        return {
-            "full_s": self.full_s,
-            "quick_s": self.quick_s,
-            "quick_first_run_s": self.quick_first_run_s,
-            "first_run_compile_s": self.first_run_compile_s,
-        }
+        return {**asdict(self), "first_run_compile_s": self.first_run_compile_s}
 
 
 def run_command(args: Sequence[str], env: dict[str, str]) -> float:
