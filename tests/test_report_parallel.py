@@ -268,6 +268,10 @@ def test_the_pool_preloads_every_module_the_study_units_import():
         importlib.import_module(name)
     units = study.study_units(study.plan_study(quick=True))
     assert preload_modules(units) == sorted({"quadlab.studies.study", *study.WORKER_PRELOAD})
+    # what `quadlab study` starts the server with before it imports the study
+    from quadlab.studies.preload import STUDY_POOL_MODULES
+
+    assert list(STUDY_POOL_MODULES) == preload_modules(units)
     # A function of the main script is never preloaded (the fork server cannot import it).
     from types import SimpleNamespace
 

@@ -336,6 +336,30 @@ def test_a_full_run_report_says_full_and_flags_differences_from_table_7_32(quick
     assert [s.section_id for s in report.sections][0] == "comparison"
 
 
+def test_no_figure_of_the_report_has_clipped_or_overlapping_text(quick):
+    # Every figure of the quick report, laid out as the report lays it out and drawn at its dpi:
+    # no text past the figure's edge, none on another axes' text or plotting area.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from quadlab.report.document import Plot, iter_blocks
+    from quadlab.report.layout import layout_problems
+
+    _, result, _ = quick
+    sv = result.values
+    info = RunInfo(executor="in-process", n_units=30, sweep_s=1.0, attempts={}, seeds={})
+    report = build_report(sv, compare_architectures(sv), info)
+    plots = [b for s in report.sections for b in iter_blocks(s.blocks) if isinstance(b, Plot)]
+    assert len(plots) >= 20
+    found = {}
+    for plot in plots:
+        fig = plot.figure
+        fig.dpi = plot.dpi
+        FigureCanvasAgg(fig).draw()
+        if problems := layout_problems(fig):
+            found[plot.figure_id] = problems
+    assert found == {}
+
+
 def test_results_are_identical_in_process_and_on_a_2_process_pool(quick):
     # Units of the quick study rerun in this process, against the pool run's results.json and
     # its time series on disk, exactly.

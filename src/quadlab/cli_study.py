@@ -187,8 +187,8 @@ def study(
 ) -> None:
     """The whole thesis study: designs, steps, robustness, estimation, tracking → a report."""
     # Imported here: the numerical stack loads when the command runs: quadlab --help stays light.
-    from quadlab.executor import SweepIncomplete
-    from quadlab.studies.study import run_study
+    from quadlab.executor import SweepIncomplete, start_pool_server_for
+    from quadlab.studies.preload import STUDY_POOL_MODULES
 
     try:
         io.check_seed(seed)
@@ -202,6 +202,10 @@ def study(
                 f"the study on {execution.local_workers} local workers ({n_proc} processes)",
             )
         cfg = load_config(config)
+        # The pool's fork server imports the numerical stack beside this process's imports.
+        start_pool_server_for(STUDY_POOL_MODULES, execution)
+        from quadlab.studies.study import run_study
+
         weights: dict[str, Any] = {a: cfg.weights_for(a) for a in cfg.weights}
         result = run_study(
             out,

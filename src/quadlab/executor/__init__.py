@@ -30,6 +30,7 @@ from quadlab.executor.backends import (
     preload_modules,
     run_units,
     start_pool_server,
+    start_pool_server_for,
 )
 from quadlab.executor.results import (
     PARTIAL_RESULTS_NAME,
@@ -56,6 +57,7 @@ __all__ = [
     "default_workers",
     "preload_modules",
     "start_pool_server",
+    "start_pool_server_for",
     "write_atomic",
     "to_jsonable",
     "results_document",

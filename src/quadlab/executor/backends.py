@@ -26,6 +26,7 @@ __all__ = [
     "preload_modules",
     "run_units",
     "start_pool_server",
+    "start_pool_server_for",
 ]
 
 #: Which executor runs a sweep (:attr:`ExecutionConfig.mode`).
@@ -282,9 +283,15 @@ def start_pool_server(units: Iterable[WorkUnit], config: ExecutionConfig) -> Non
     (``quadlab study`` imports its report modules meanwhile). Returns at once; a no-op for
     in-process and Dask runs, where ``forkserver`` does not exist, or once the server runs.
     """
+    start_pool_server_for(preload_modules(units), config)
+
+
+def start_pool_server_for(modules: Iterable[str], config: ExecutionConfig) -> None:
+    """:func:`start_pool_server` with the modules to preload named, not read from units (a
+    command can then start the server before it imports the units' modules itself)."""
     if config.mode != "process-pool":
         return
-    ctx = _mp_context(preload_modules(units))
+    ctx = _mp_context(modules)
     if ctx.get_start_method() == "forkserver":
         from multiprocessing import forkserver
 

@@ -11,11 +11,16 @@ from __future__ import annotations
 import io
 import re
 import struct
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
+from matplotlib import rc_context
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.category import UnitData
 from matplotlib.figure import Figure
+
+from quadlab.report.layout import GridLayout
 
 if TYPE_CHECKING:  # pragma: no cover
     from quadlab.report.document import Plot
@@ -37,14 +42,15 @@ class FigureLabelError(ValueError):
 
 
 def new_figure(width_in: float = 6.4, height_in: float = 3.6) -> Figure:
-    """A pyplot-free Matplotlib figure on an Agg canvas, with constrained layout.
+    """A pyplot-free Matplotlib figure on an Agg canvas, laid out by
+    :class:`~quadlab.report.layout.GridLayout` (constrained layout unless it is a grid).
 
     Parameters
     ----------
     width_in, height_in : float
         Size, inches (rendered at ``Plot.dpi`` pixels per inch).
     """
-    fig = Figure(figsize=(width_in, height_in), layout="constrained")
+    fig = Figure(figsize=(width_in, height_in), layout=GridLayout())
     FigureCanvasAgg(fig)
     return fig
 
@@ -129,12 +135,41 @@ def render_png(plot: Plot) -> bytes:
     try:
         canvas = FigureCanvasAgg(fig)
         engine = fig.get_layout_engine()
-        if engine is not None:
-            engine.execute(fig)
-        canvas.print_figure(buf, format="rgba", dpi=plot.dpi)  # type: ignore[arg-type]
+        if isinstance(engine, GridLayout) and engine.settles_in_one_pass(fig):
+            # laid out once at the final dpi, then drawn once without the engine (with one,
+            # print_figure lays out and walks every artist again before it draws)
+            with _at_dpi(fig, plot.dpi):
+                engine.execute(fig)
+            with _without_layout_engine(fig):
+                canvas.print_figure(buf, format="rgba", dpi=plot.dpi)  # type: ignore[arg-type]
+        else:
+            if engine is not None:
+                engine.execute(fig)
+            canvas.print_figure(buf, format="rgba", dpi=plot.dpi)  # type: ignore[arg-type]
     finally:
         fig.set_canvas(previous)
     return _palette_png(buf.data, size=buf.size)
+
+
+@contextmanager
+def _at_dpi(fig: Figure, dpi: float) -> Iterator[None]:
+    old = fig.dpi
+    fig.dpi = dpi
+    try:
+        yield
+    finally:
+        fig.dpi = old
+
+
+@contextmanager
+def _without_layout_engine(fig: Figure) -> Iterator[None]:
+    engine = fig.get_layout_engine()
+    with rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)  # with these rcParams, None means no engine at all
+    try:
+        yield
+    finally:
+        fig.set_layout_engine(engine)
 
 
 class _RawBuffer:

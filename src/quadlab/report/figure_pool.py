@@ -31,6 +31,7 @@ is rendered in this process (so a figure that cannot be rendered raises its own 
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import signal
@@ -126,7 +127,11 @@ def _start(
     with warnings.catch_warnings():
         # Python >= 3.12 warns about forking a process with threads; see the module docstring.
         warnings.filterwarnings("ignore", message=r".*use of fork\(\) may lead to deadlocks")
-        proc.start()
+        gc.freeze()  # the child's collector then never walks (and copies) the parent's objects
+        try:
+            proc.start()
+        finally:
+            gc.unfreeze()
     child_end.close()
     return proc, parent_end
 

@@ -94,6 +94,7 @@ def trajectory_3d(study) -> Figure:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
+    ax.set_box_aspect(None, zoom=0.95)  # keeps the z label clear of the next axes
     ax.legend(loc="upper left", fontsize=9)
     top = fig.add_subplot(1, 2, 2)
     top.plot(r[:, 0], r[:, 1], "k--", lw=1.0, label="reference")

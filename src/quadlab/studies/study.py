@@ -64,6 +64,7 @@ from quadlab.executor import (
 )
 from quadlab.model.params import VehicleParams
 from quadlab.report.files import DATA_DIR, REPORT_NAME
+from quadlab.studies.preload import WORKER_PRELOAD  # noqa: F401 - the pool's preload list
 from quadlab.studies.study_files import BODE_UNIT, clear_stale, data_files, write_data
 from quadlab.studies.study_types import (
     FULL,
@@ -104,13 +105,7 @@ DESIGN_UNIT = "design"
 # the benchmark, each taking the unit's seed.
 # --------------------------------------------------------------------------------------------
 
-#: The modules the unit functions below import when they run, loaded once by a local pool's
-#: fork server before it forks the workers (:func:`quadlab.executor.preload_modules`).
-WORKER_PRELOAD = tuple(
-    f"quadlab.{m}"
-    for m in "analysis.bode analysis.opcount bench control.designs control.factory "
-    "studies.robustness studies.step studies.track studies.tune".split()
-)
+# The modules these functions import when they run: WORKER_PRELOAD (quadlab.studies.preload).
 
 
 def design_unit(*, seed: int, params: VehicleParams, weights: Mapping | None) -> dict:
@@ -528,7 +523,7 @@ class StudyResult:
     sweep_s : float
         Wall time of the units alone, s.
     report_s : float
-        Wall time of drawing and rendering the report, s.
+        Wall time of drawing and rendering the report and of writing the data meanwhile, s.
     ranking : list of dict
         Best first: ``{"rank", "place", "tied", "architecture", "score", ...criteria}``; ``rank``
         is the place, shared by equal scores (``place`` ``"2="``); no wall-clock time (see
@@ -667,19 +662,19 @@ def run_study(
             seeds={u.unit_id: u.seed for u in units},
             data_files=tuple(f"{DATA_DIR}/{n}" for n in sorted(files)),
         )
-        ph.step("drawing the figures and rendering report.html")
+        ph.step("drawing the figures, writing data/ and rendering report.html")
         t_report = time.perf_counter()
-        # Figures rendered on every local core as each section is built (same bytes).
+        # Figures drawn on every local core as each section is built, the data written here
+        # meanwhile. The old results.json goes first: until the new one is written (last), the
+        # directory must not show a complete result beside data and a report not its own.
         cores = 1 if config.mode == "in-process" else default_workers()
         with FigurePool(cores) as pool:
             report = build_report(sv, comparison, run_info, on_section=pool.add_section)
+            (out / RESULTS_NAME).unlink(missing_ok=True)
+            written = write_data(files, out / DATA_DIR)
             html = render_html(report, pool=pool)
         report_s = time.perf_counter() - t_report
-        ph.step("writing data/, report.html and results.json")
-        # The old results.json goes first: until the new one is written (last), the directory must
-        # not show a complete result beside data and a report that are not its own.
-        (out / RESULTS_NAME).unlink(missing_ok=True)
-        written = write_data(files, out / DATA_DIR)
+        ph.step("writing report.html and results.json")
         report_path = io_edge.write_atomic(out / REPORT_NAME, html)
         summary = {**meta, "ranking": comparison.ranking_dicts()}
         results_path = write_results(stripped, out, study=summary)

@@ -69,6 +69,7 @@ def _trajectories_figure(tracks: Mapping):
     ax3.set_xlabel("x (m)")
     ax3.set_ylabel("y (m)")
     ax3.set_zlabel("z (m)")
+    ax3.set_box_aspect(None, zoom=0.95)  # keeps the z label clear of the next axes
     ax3.set_title("3-D path, take-off included", fontsize=9)
     ax2.set_xlabel("x (m)")
     ax2.set_ylabel("y (m)")
