@@ -9,10 +9,6 @@ DEFAULT_DT = 0.01
 #: Plant integration substep, s (fixed-step RK4 inside each control period).
 DEFAULT_SUBSTEP = 0.001
 
-#: Agreement required of a design with a printed eigenvalue (the tables print four decimals);
-#: here so that the report can name it without importing the designs (and python-control).
-EIGENVALUE_TOLERANCE = 1e-4
-
 #: Architecture names, in the order the thesis presents them.
 ARCHITECTURES = (
     "lqr-single",
