@@ -39,6 +39,7 @@ argument       shape           meaning
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit
@@ -54,6 +55,7 @@ __all__ = [
     "ANGLE_LIMIT_RAD",
     "THRUST_MIN_N",
     "control_row",
+    "control_row_lanes",
     "control_rows",
     "control_rows_checked",
     "STEP_OK",
@@ -82,9 +84,11 @@ THRUST_MIN_N = 1e-3
 
 _GX, _GY, _GH, _GYAW, _GROLL, _GPITCH, _GRR, _GPR = range(8)
 
-# The small helpers below are compiled once and inlined by LLVM; only the laws are
-# ``inline="always"`` (Numba's IR inliner re-types an inlined body at every call site, which
-# made ``control_row`` the dearest kernel to compile: 22.8 CPU s with every helper inlined).
+# The helpers and the laws below are compiled once each and called (LLVM inlines the small
+# helpers). Numba's IR inliner (``inline="always"``) re-types an inlined body at every call
+# site, which made ``control_row`` the dearest kernel to compile: 22.8 CPU s with every helper
+# inlined, about 4 CPU s more than now with only the laws inlined. Only the lane kernel's
+# :data:`control_row_lanes` inlines the laws, where it pays (end of this module).
 
 
 @njit(cache=True)
@@ -137,7 +141,7 @@ def _row_or_zeros(x, i, zero):  # pragma: no cover - compiled
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _lqr_single(i, G, gi, zeta, held, y_prev, started, x, ref, prm, u):  # pragma: no cover
     dt, bw = prm[5], prm[6] != 0.0
     # integrators ("x", "y", "z", "psi")
@@ -185,7 +189,7 @@ def _lqr_single(i, G, gi, zeta, held, y_prev, started, x, ref, prm, u):  # pragm
     started[i] = True
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _lqr_cascade(i, G, gi, zeta, held, y_prev, started, x, ref, ovr, prm, u):  # pragma: no cover
     dt, bw = prm[5], prm[6] != 0.0
     # integrators ("x", "y", "z", "psi", "phi", "theta")
@@ -246,7 +250,7 @@ def _apply3(alpha, beta, v0, v1, v2):  # pragma: no cover - compiled
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _fl_static(i, integral, G, gi, FB, zeta, held, y_prev, started, x, ref, ovr, prm, u):
     # pragma: no cover - compiled
     dt, bw = prm[5], prm[6] != 0.0
@@ -318,7 +322,7 @@ def _fl_static(i, integral, G, gi, FB, zeta, held, y_prev, started, x, ref, ovr,
     return bad
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _fl_dynamic(
     i, G, gi, FB, zeta, held, y_prev, started, comp, x, acc, jerk, use_aj, ref, prm, u
 ):  # pragma: no cover - compiled
@@ -375,7 +379,7 @@ def _fl_dynamic(
     return bad
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _fl_cascade(
     i, G, gi, FB, zeta, held, y_prev, started, comp, x, acc, use_acc, ref, ovr, prm, u
 ):  # pragma: no cover - compiled
@@ -510,5 +514,25 @@ def control_rows_checked(
     )  # fmt: skip
     return STEP_OK
 
+
+
+
+def _inlining_laws(fn, name: str):
+    """``fn`` (a plain function of this module) as a new function ``name`` that calls the laws
+    through ``inline="always"`` copies of them: the same code, other globals. The laws are
+    compiled once either way; inlined, the batch lanes run the FL laws faster (22.5 against
+    13–14 M plant-steps/s for fl-static on 10,000 vehicles) and the rest compiles faster."""
+    laws = {n: njit(cache=True, inline="always")(globals()[n].py_func) for n in _LAWS}
+    f = types.FunctionType(fn.__code__, {**fn.__globals__, **laws}, name, fn.__defaults__)
+    f.__qualname__ = name  # its own cache file (Numba names them by qualname and line)
+    f.__doc__ = fn.__doc__
+    return f
+
+
+_LAWS = ("_lqr_single", "_lqr_cascade", "_fl_static", "_fl_dynamic", "_fl_cascade")
+
+#: :func:`control_row` with the laws inlined, for the batch lanes
+#: (:func:`quadlab.sim.loop.run_true_state_lanes`); the same results.
+control_row_lanes = njit(cache=True)(_inlining_laws(control_row.py_func, "control_row_lanes"))
 
 refresh_stale_cache(globals(), [flk, "quadlab.model.dynamics"])

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit, prange
 
 from quadlab._numba_cache import refresh_stale_cache
-from quadlab.control.kernels import control_row
+from quadlab.control.kernels import control_row, control_row_lanes
 from quadlab.sim.effects import delay_row, rk4_fx_rows_scratch
 from quadlab.sim.integrate import (
     LANE_PAR,
@@ -303,8 +303,8 @@ def run_true_state_lanes(
     keeps its states, inputs and actuation parameters structure-of-arrays in one buffer, so the
     actuation (:func:`actuate_lanes`) and the ``n_sub`` RK4 substeps of a period
     (:func:`~quadlab.sim.integrate.rk4_zoh_lanes`) run across the vehicles in SIMD lanes; the
-    controller (a call of the one compiled :func:`~quadlab.control.kernels.control_row`, not
-    inlined: compiling the six laws into this kernel once more took minutes) and the divergence
+    controller (a call of :data:`~quadlab.control.kernels.control_row_lanes`, which inlines the
+    laws; not inlined here: compiling the six laws into this kernel took minutes) and the divergence
     check run vehicle by vehicle as in :func:`run_true_state`. The blocks are independent and
     are spread over the cores (``prange``; Numba's thread count, ``NUMBA_NUM_THREADS``).
     """
@@ -362,7 +362,7 @@ def run_true_state_lanes(
             ref_k = refs[k]  # a view: the references of this instant, not copied
             for v in range(nv):
                 i = i0 + v
-                control_row(
+                control_row_lanes(
                     kind, i, G, FB, ovr, prm, zeta, held, y_prev, comp, started,
                     x, no_aux, no_aux, off, off, ref_k, u, flag,
                 )  # fmt: skip
