@@ -515,13 +515,11 @@ def control_rows_checked(
     return STEP_OK
 
 
-
-
 def _inlining_laws(fn, name: str):
     """``fn`` (a plain function of this module) as a new function ``name`` that calls the laws
-    through ``inline="always"`` copies of them: the same code, other globals. The laws are
-    compiled once either way; inlined, the batch lanes run the FL laws faster (22.5 against
-    13–14 M plant-steps/s for fl-static on 10,000 vehicles) and the rest compiles faster."""
+    through ``inline="always"`` copies of them: the same code, other globals. Inlined, the batch
+    lanes run the FL laws faster (fl-static on 10,000 vehicles: 22.5 against 13–14 M
+    plant-steps/s); called, every other kernel compiles about 4 CPU s faster."""
     laws = {n: njit(cache=True, inline="always")(globals()[n].py_func) for n in _LAWS}
     f = types.FunctionType(fn.__code__, {**fn.__globals__, **laws}, name, fn.__defaults__)
     f.__qualname__ = name  # its own cache file (Numba names them by qualname and line)

@@ -122,11 +122,13 @@ def render_png(plot: Plot) -> bytes:
     bytes every time, on any machine with the same Matplotlib and fonts. The image is written as an
     8-bit palette PNG on white (:func:`_palette_png`), which keeps the report small.
 
-    The figure is drawn once: one pass of its layout engine (constrained layout settles on its
-    second pass, and without this the first render of a figure would differ from every later
-    one), then Agg's raw RGBA, quantized directly. A whole draw without rendering before, and
-    Matplotlib's PNG decoded again, give the same bytes (``tests/test_report_parallel.py``) at
-    about a fifth more CPU.
+    The figure is drawn once, to Agg's raw RGBA, quantized directly. A grid figure of
+    :class:`~quadlab.report.layout.GridLayout` is laid out once at the final dpi and drawn with
+    the engine detached (the layout depends only on the figure's content). Any other figure
+    gets one pass of its layout engine first (constrained layout settles on its second pass,
+    and without this the first render of a figure would differ from every later one), then the
+    draw. Matplotlib's own path (a whole draw without rendering, then its PNG, decoded again)
+    gives the same bytes (``tests/test_report_parallel.py``) at more CPU.
     """
     fig = plot.figure
     check_figure_labels(fig, name=f"figure {plot.figure_id!r}")

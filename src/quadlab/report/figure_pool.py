@@ -1,7 +1,7 @@
 """Render a report's figures on several cores: forked children, the same bytes as in-process.
 
 Drawing and encoding the figures is most of a report's time (a full study's 65 figures take
-about 35 CPU s, ``docs/benchmarks.md``), and one process uses one core. A :class:`FigurePool`
+about 21 CPU s, ``docs/benchmarks.md``), and one process uses one core. A :class:`FigurePool`
 renders :class:`~quadlab.report.document.Plot` s with up to ``workers`` child processes forked
 from this one, so the children inherit the drawn-up figures without pickling them. Figures can
 be added while the report is still being built (:meth:`FigurePool.add_section`, what

@@ -1,24 +1,25 @@
-"""A one-pass layout for the report's grid figures, and a check that nothing in a drawn figure
-is clipped or overlaps.
+"""A layout for the report's grid figures at half the cost of constrained layout, and a check
+that nothing in a drawn figure is clipped or overlaps.
 
 Matplotlib's constrained layout measures every axes' tick labels twice per pass and settles only
-on its second pass, then the draw measures them again: five tick computations per figure, about
-half of a report's CPU (``docs/benchmarks.md``). :class:`GridLayout` measures once. For a figure
-whose axes are cells of one grid (``fig.subplots``, ``fig.add_subplot(r, c, i)``, 3-D axes
-included) it
+on its second pass, and ``print_figure`` runs it again with a whole draw before the real one:
+about half of a report's CPU (``docs/benchmarks.md``). For a figure whose axes are cells of one
+grid (``fig.subplots``, ``fig.add_subplot(r, c, i)``, 3-D axes included), :class:`GridLayout`
 
 1. places every axes in a provisional grid with typical margins (:data:`GUESS_IN`),
 2. measures each axes' tight box there (ticks, tick labels, axis labels, title, legend),
 3. gives every grid column the widest left and right margin of its axes and every row the
    tallest top and bottom margin, leaves room for the suptitle, and sizes the cells to fill the
-   rest of the figure in the grid's width and height ratios.
+   rest of the figure in the grid's width and height ratios,
+4. measures once more where that put the cells (a tick label may appear only at the new size),
+   keeps the wider margins, and solves again (:data:`MEASURES`).
 
 The result depends only on the figure's content, never on an earlier layout, so drawing a figure
-twice gives the same bytes. Anything else — a colorbar, a figure legend, ``supxlabel``, nested
-grids, subfigures — is laid out by constrained layout, which this engine extends. The margins
-are measured where the axes are provisionally, so a tick label that appears only at the final
-size could still reach past them; :func:`layout_problems` finds that, and the tests run it on
-every figure of the report.
+twice gives the same bytes, and ``render_png`` draws it once with the engine detached. Anything
+else — a colorbar, a figure legend, ``supxlabel``, nested grids, subfigures — is laid out by
+constrained layout, which this engine extends. A tick label that appears only at the final size
+could still reach past the margins; :func:`layout_problems` finds that, and the tests run it on
+every figure of the quick study's report.
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def _has_sup_label(fig: Any, *which: str) -> bool:
 
 
 class GridLayout(ConstrainedLayoutEngine):
-    """Lay out a grid figure in one measuring pass (module docstring); other figures by
+    """Lay out a grid figure from its measured margins (module docstring); other figures by
     constrained layout.
 
     Parameters
@@ -294,9 +295,7 @@ def layout_problems(fig: Any, *, gap_px: float = 1.0) -> list[str]:
 
 
 def _inside(box: Bbox, frame: Bbox) -> bool:
-    return (
-        box.x0 >= frame.x0 and box.y0 >= frame.y0 and box.x1 <= frame.x1 and box.y1 <= frame.y1
-    )
+    return box.x0 >= frame.x0 and box.y0 >= frame.y0 and box.x1 <= frame.x1 and box.y1 <= frame.y1
 
 
 def _overlap(a: Bbox, b: Bbox, gap: float) -> bool:
