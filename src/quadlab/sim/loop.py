@@ -48,11 +48,7 @@ __all__ = [
 COMMAND_NONFINITE = 5
 #: Smallest batch that :func:`quadlab.sim.simulate.simulate` runs by
 #: :func:`run_true_state_lanes` (smaller ones: :func:`run_true_state`; both give the same bits).
-#: A block of lanes costs about the same however few of its 64 lanes are used, and is faster than
-#: rows from about 6 vehicles (fl-static, 5 s: 8 vehicles 15.8 against 21.8 ms, 16 vehicles
-#: 18.2 against 41.1 ms). 16 takes the full study's tuning batches (16 candidates) into lanes
-#: and leaves the quick study's (8) in rows, so that its first run compiles no lane kernel.
-LANES_MIN_BATCH = 16
+LANES_MIN_BATCH = 2 * LANES
 
 
 def actuation_arrays(batch) -> tuple[np.ndarray, ...]:
