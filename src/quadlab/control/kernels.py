@@ -87,8 +87,9 @@ _GX, _GY, _GH, _GYAW, _GROLL, _GPITCH, _GRR, _GPR = range(8)
 # The helpers and the laws below are compiled once each and called (LLVM inlines the small
 # helpers). Numba's IR inliner (``inline="always"``) re-types an inlined body at every call
 # site, which made ``control_row`` the dearest kernel to compile: 22.8 CPU s with every helper
-# inlined, about 4 CPU s more than now with only the laws inlined. Only the lane kernel's
-# :data:`control_row_lanes` inlines the laws, where it pays (end of this module).
+# inlined; with only the laws inlined, a first tracking run still compiled about 4 CPU s more
+# than with them called. Only :data:`control_row_lanes`, the lane kernel's, inlines the laws,
+# where it pays (end of this module).
 
 
 @njit(cache=True)
@@ -519,7 +520,7 @@ def _inlining_laws(fn, name: str):
     """``fn`` (a plain function of this module) as a new function ``name`` that calls the laws
     through ``inline="always"`` copies of them: the same code, other globals. Inlined, the batch
     lanes run the FL laws faster (fl-static on 10,000 vehicles: 22.5 against 13–14 M
-    plant-steps/s); called, every other kernel compiles about 4 CPU s faster."""
+    plant-steps/s); called, a first tracking run compiles about 4 CPU s less."""
     laws = {n: njit(cache=True, inline="always")(globals()[n].py_func) for n in _LAWS}
     f = types.FunctionType(fn.__code__, {**fn.__globals__, **laws}, name, fn.__defaults__)
     f.__qualname__ = name  # its own cache file (Numba names them by qualname and line)
