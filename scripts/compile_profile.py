@@ -9,6 +9,9 @@ study, so that everything compiles in this process::
     NUMBA_CACHE_DIR=$(mktemp -d) OPENBLAS_NUM_THREADS=1 .venv/bin/python \\
         scripts/compile_profile.py study --quick --workers 1 --out /tmp/q --json > /dev/null
 
+``--unit ID [ID …]`` runs those units of the quick study's plan in this process instead of a
+command (``--unit track-lqr-single``: the tracking unit a pool worker starts with).
+
 CPU seconds of one process: they vary with the machine's load, less than wall time does.
 """
 
@@ -49,13 +52,20 @@ def main() -> None:
     seen = _Compilations()
     event.register("numba:compile", seen)
     t0 = time.process_time()
-    sys.argv = ["quadlab", *sys.argv[1:]]
-    from quadlab.cli import main as quadlab_main
+    if sys.argv[1:2] == ["--unit"]:
+        from quadlab.studies.study import plan_study, study_units
 
-    try:
-        quadlab_main()
-    except SystemExit:
-        pass
+        units = {u.unit_id: u for u in study_units(plan_study(quick=True))}
+        for unit_id in sys.argv[2:]:
+            units[unit_id].run()
+    else:
+        sys.argv = ["quadlab", *sys.argv[1:]]
+        from quadlab.cli import main as quadlab_main
+
+        try:
+            quadlab_main()
+        except SystemExit:
+            pass
     err = sys.stderr
     print(f"command: {time.process_time() - t0:.1f} CPU s", file=err)
     print(f"compilation: {sum(seen.exclusive.values()):.1f} CPU s", file=err)
