@@ -199,100 +199,103 @@ def run_estimated_block(
     flag = np.zeros(n, dtype=np.bool_)
     has_att = pflags[3] != 0
     sm, sIx, sIy, sIz, sg = sens_rows
-    if first:
-        a0 = acc_hat[0] if use_aux else no_aux
-        j0 = jerk_hat[0] if use_aux else no_aux
-        k0 = np.int64(0)  # run-time 0: literal 0 would compile _control_sample once more
-        _control_sample(
-            k0, kind, G, FB, ovr, prm, zeta, held, y_prev, comp, started, x_hat[0], a0, j0,
-            use_aux, refs[0], times, unmix, mix, lo, hi, poly, pwm_min, pwm_max, u, flag,
-            u_hold, f_hold, u_cmd, u_app, pwm, sat, cflags, t_div, cause, frozen, delay, fifo,
-        )  # fmt: skip
-    for p in range(p0, p1):
-        b = p - p0
-        k = p + 1
-        # a sensor without noise gets one dummy row of normals (never read)
-        bm = b if z_mid.shape[0] > b else 0
-        bi = b if z_imu.shape[0] > b else 0
-        bo = b if z_moc.shape[0] > b else 0
-        bg = b if z_mag.shape[0] > b else 0
-        ua = u_app[p]
-        # 1. to the mid-period IMU instant; a frozen vehicle is shown its held state
-        rk4_fx_rows_scratch(
-            x, ua, motor, m, Ix, Iy, Iz, g, kd, tau, h, n_mid, x_mid, w1, w2, w3, w4, w5, us
-        )
-        for i in range(n):
-            if frozen[i]:
-                for j in range(12):
-                    x_mid[i, j] = x[i, j]
-        dynamics_fx_rows(x_mid, motor, sm, sIx, sIy, sIz, sg, sens_kd, xdot)
-        imu_measure_rows(
-            x_mid, xdot, bias, z_mid[bm], imu_noise, imu_par, gravity, sqrt_elapsed, imu_mid,
-            bias_new,
-        )  # fmt: skip
-        if imu_noise:
-            _copy_rows(bias, bias_new)
-        # 2. the rest of the period, divergence
-        rk4_fx_rows_scratch(
-            x_mid, ua, motor, m, Ix, Iy, Iz, g, kd, tau, h, n_sub - n_mid, x_next, w1, w2, w3,
-            w4, w5, us,
-        )  # fmt: skip
-        divergence_rows(x_next, position_m, velocity_m_s, rate_rad_s, code)
-        for i in range(n):
-            if code[i] != 0 and not frozen[i]:
-                t_div[i] = times[k]
-                cause[i] = code[i]
-                frozen[i] = True
-            if not frozen[i]:
-                for j in range(12):
-                    x[i, j] = x_next[i, j]
-            for j in range(12):
-                states[k, i, j] = x[i, j]
-        # 3. sensors at t_k (the input of the period ending there), then the filters
-        dynamics_fx_rows(x, motor, sm, sIx, sIy, sIz, sg, sens_kd, xdot)
-        for i in range(n):
-            for j in range(3):
-                acc_true[k, i, j] = xdot[i, 6 + j]
-        if moc_fifo.shape[0] > 1:  # the mocap measures the vehicle of moc_delay periods ago
-            state_delay_rows(moc_fifo, k, x, moc_delay, x_moc)
-            mocap_measure_rows(x_moc, z_moc[bo], moc_noise, moc_sd, moc_att, moc_last)
+    # With ``first``, the pass p = p0 - 1 is the control of sample 0 alone. The control comes
+    # after the period in the source so that Numba compiles the period's kernels first: on a
+    # first run, a worker compiling the true-state loop meanwhile caches the laws both call.
+    for p in range(p0 - 1 if first else p0, p1):
+        if p < p0:
+            k = 0
+            xh = x_hat[0]
+            ca = acc_hat[0] if use_aux else no_aux
+            cj = jerk_hat[0] if use_aux else no_aux
         else:
-            mocap_measure_rows(x, z_moc[bo], moc_noise, moc_sd, moc_att, moc_last)
-        imu_measure_rows(
-            x, xdot, bias, z_imu[bi], imu_noise, imu_par, gravity, sqrt_elapsed, imu_last,
-            bias_new,
-        )  # fmt: skip
-        if imu_noise:
-            _copy_rows(bias, bias_new)
-        magnetometer_measure_rows(x, z_mag[bg], mag_noise, mag_field, mag_bias, mag_sd, mag_last)
-        for i in range(n):
-            for j in range(3):
-                acc[0, i, j] = imu_mid[i, j]
-                gyr[0, i, j] = imu_mid[i, 3 + j]
-                acc[1, i, j] = imu_last[i, j]
-                gyr[1, i, j] = imu_last[i, 3 + j]
-                mag[1, i, j] = mag_last[i, j]
-                pos[i, j] = moc_last[i, j]
-                att[i, j] = moc_last[i, 3 + j] if has_att else moc_last[i, j]
-        xh = x_hat[k]
-        ah = acc_hat[k] if jerk else xh
-        jh = jerk_hat[k] if jerk else xh
-        rc = pipeline_period(
-            ps, pm, pos, gyr, acc, mag, yaw, att, pflags, ppar, K_vel, K_jerk, ps, pm, xh, ah, jh
-        )
-        if rc != 0:
-            return k
-        for i in range(n):
-            for j in range(12):
-                if not math.isfinite(xh[i, j]):
-                    return k
-            if jerk:
+            b = p - p0
+            k = p + 1
+            # a sensor without noise gets one dummy row of normals (never read)
+            bm = b if z_mid.shape[0] > b else 0
+            bi = b if z_imu.shape[0] > b else 0
+            bo = b if z_moc.shape[0] > b else 0
+            bg = b if z_mag.shape[0] > b else 0
+            ua = u_app[p]
+            # 1. to the mid-period IMU instant; a frozen vehicle is shown its held state
+            rk4_fx_rows_scratch(
+                x, ua, motor, m, Ix, Iy, Iz, g, kd, tau, h, n_mid, x_mid, w1, w2, w3, w4, w5, us
+            )
+            for i in range(n):
+                if frozen[i]:
+                    for j in range(12):
+                        x_mid[i, j] = x[i, j]
+            dynamics_fx_rows(x_mid, motor, sm, sIx, sIy, sIz, sg, sens_kd, xdot)
+            imu_measure_rows(
+                x_mid, xdot, bias, z_mid[bm], imu_noise, imu_par, gravity, sqrt_elapsed, imu_mid,
+                bias_new,
+            )  # fmt: skip
+            if imu_noise:
+                _copy_rows(bias, bias_new)
+            # 2. the rest of the period, divergence
+            rk4_fx_rows_scratch(
+                x_mid, ua, motor, m, Ix, Iy, Iz, g, kd, tau, h, n_sub - n_mid, x_next, w1, w2, w3,
+                w4, w5, us,
+            )  # fmt: skip
+            divergence_rows(x_next, position_m, velocity_m_s, rate_rad_s, code)
+            for i in range(n):
+                if code[i] != 0 and not frozen[i]:
+                    t_div[i] = times[k]
+                    cause[i] = code[i]
+                    frozen[i] = True
+                if not frozen[i]:
+                    for j in range(12):
+                        x[i, j] = x_next[i, j]
+                for j in range(12):
+                    states[k, i, j] = x[i, j]
+            # 3. sensors at t_k (the input of the period ending there), then the filters
+            dynamics_fx_rows(x, motor, sm, sIx, sIy, sIz, sg, sens_kd, xdot)
+            for i in range(n):
                 for j in range(3):
-                    if not (math.isfinite(ah[i, j]) and math.isfinite(jh[i, j])):
+                    acc_true[k, i, j] = xdot[i, 6 + j]
+            if moc_fifo.shape[0] > 1:  # the mocap measures the vehicle of moc_delay periods ago
+                state_delay_rows(moc_fifo, k, x, moc_delay, x_moc)
+                mocap_measure_rows(x_moc, z_moc[bo], moc_noise, moc_sd, moc_att, moc_last)
+            else:
+                mocap_measure_rows(x, z_moc[bo], moc_noise, moc_sd, moc_att, moc_last)
+            imu_measure_rows(
+                x, xdot, bias, z_imu[bi], imu_noise, imu_par, gravity, sqrt_elapsed, imu_last,
+                bias_new,
+            )  # fmt: skip
+            if imu_noise:
+                _copy_rows(bias, bias_new)
+            magnetometer_measure_rows(
+                x, z_mag[bg], mag_noise, mag_field, mag_bias, mag_sd, mag_last
+            )
+            for i in range(n):
+                for j in range(3):
+                    acc[0, i, j] = imu_mid[i, j]
+                    gyr[0, i, j] = imu_mid[i, 3 + j]
+                    acc[1, i, j] = imu_last[i, j]
+                    gyr[1, i, j] = imu_last[i, 3 + j]
+                    mag[1, i, j] = mag_last[i, j]
+                    pos[i, j] = moc_last[i, j]
+                    att[i, j] = moc_last[i, 3 + j] if has_att else moc_last[i, j]
+            xh = x_hat[k]
+            ah = acc_hat[k] if jerk else xh
+            jh = jerk_hat[k] if jerk else xh
+            rc = pipeline_period(
+                ps, pm, pos, gyr, acc, mag, yaw, att, pflags, ppar, K_vel, K_jerk, ps, pm, xh, ah,
+                jh,
+            )  # fmt: skip
+            if rc != 0:
+                return k
+            for i in range(n):
+                for j in range(12):
+                    if not math.isfinite(xh[i, j]):
                         return k
+                if jerk:
+                    for j in range(3):
+                        if not (math.isfinite(ah[i, j]) and math.isfinite(jh[i, j])):
+                            return k
+            ca = ah if use_aux else no_aux
+            cj = jh if use_aux else no_aux
         # 4. control and actuation of sample k
-        ca = ah if use_aux else no_aux
-        cj = jh if use_aux else no_aux
         _control_sample(
             k, kind, G, FB, ovr, prm, zeta, held, y_prev, comp, started, xh, ca, cj,
             use_aux, refs[k], times,

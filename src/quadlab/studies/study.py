@@ -356,9 +356,13 @@ def plan_study(
 
 def study_units(plan: StudyPlan):
     """The work units of ``plan``: the slow ones (tracking) first, so a pool stays busy, and the
-    benchmarks last, when the fewest other units compete with them for the machine."""
+    benchmarks last, when the fewest other units compete with them for the machine.
+
+    The true-state loop's units (steps first) come right after the first tracking unit: on a
+    first run (empty kernel cache) two workers then compile the two loops side by side, not
+    both the estimated loop, and the second one has work until the first has cached it."""
     s, p, w = plan.seed, plan.params, plan.weights
-    units = [
+    tracks = [
         WorkUnit.for_study(
             f"track-{a}",
             track_unit,
@@ -373,11 +377,13 @@ def study_units(plan: StudyPlan):
         )
         for a in plan.track_architectures
     ]
-    units += [
-        WorkUnit.for_study(DESIGN_UNIT, design_unit, {"params": p, "weights": w}, study_seed=s),
-        WorkUnit.for_study(BODE_UNIT, bode_unit, {"params": p, "weights": w}, study_seed=s),
-    ]
+    units = tracks[:1]
     for a in plan.architectures:
+        units.append(
+            WorkUnit.for_study(
+                f"step-{a}", step_unit, {"architecture": a, "params": p, "weights": w}, study_seed=s
+            )
+        )
         units.append(
             WorkUnit.for_study(
                 f"robustness-{a}",
@@ -392,14 +398,11 @@ def study_units(plan: StudyPlan):
                 study_seed=s,
             )
         )
-        units.append(
-            WorkUnit.for_study(
-                f"step-{a}",
-                step_unit,
-                {"architecture": a, "params": p, "weights": w},
-                study_seed=s,
-            )
-        )
+    units += [
+        WorkUnit.for_study(DESIGN_UNIT, design_unit, {"params": p, "weights": w}, study_seed=s),
+        WorkUnit.for_study(BODE_UNIT, bode_unit, {"params": p, "weights": w}, study_seed=s),
+        *tracks[1:],
+    ]
     units += [
         WorkUnit.for_study(
             f"tune-{a}-{sub}",
