@@ -20,6 +20,7 @@ from quadlab.model.params import VehicleParams
 from quadlab.sensors.defaults import GYRO_VARIANCE, MOCAP_POSITION_VARIANCE
 from quadlab.studies.step import STEP_SPECS, run_step_case
 from quadlab.studies.tune import (
+    CANDIDATES_PER_UNIT,
     bryson_limits,
     bryson_weights,
     evaluate_candidates,
@@ -270,8 +271,9 @@ class _Recorder:
 
 def test_progress_is_one_bar_over_all_generations():
     rec = _Recorder()
-    run_tune("lqr-cascade", "height", generations=2, population=20, progress=rec)
-    # 20 candidates = 2 units per generation, plus the thesis design in generation 0.
+    population = CANDIDATES_PER_UNIT + 4  # 2 units per generation
+    run_tune("lqr-cascade", "height", generations=2, population=population, progress=rec)
+    # 2 units per generation, plus the thesis design in generation 0.
     assert rec.events[0] == ("start", 5) and rec.events[-1] == ("stop",)
     done = [e[1] for e in rec.events if e[0] == "advance"]
     assert sorted(done) == sorted(

@@ -7,8 +7,10 @@ from this one, so the children inherit the drawn-up figures without pickling the
 be added while the report is still being built (:meth:`FigurePool.add_section`, what
 ``quadlab study`` does after each section): a child renders only figures that existed when it
 was forked, so once a child has nothing left that it can see it is stopped, and a new one is
-forked in its place when more figures come. The parent hands each child one figure at a time
-(the dearest it can see first); the child renders it with
+forked in its place when more figures come. The parent keeps up to :data:`DEPTH` figures queued
+with each child (the dearest it can see first), so that a child has its next figure while the
+parent is busy elsewhere (building a section, writing data; :meth:`FigurePool.poll` hands out
+more in between); the child renders each with
 :func:`~quadlab.report.figure.render_png` and sends back the PNG bytes and the smallest tick
 label (which :func:`~quadlab.report.figure.smallest_tick_label_pt` reads from the drawn
 figure). A figure's bytes do not depend on the process that drew it
@@ -57,6 +59,11 @@ __all__ = ["STALL_S", "FigurePool", "render_plots"]
 #: remaining figures are rendered in this process (a figure takes well under 10 s even on a
 #: heavily loaded machine).
 STALL_S = 300.0
+
+#: Figures handed to a child and not yet returned, at most. With one, a child that finished
+#: waited for the parent; the full report's children then stood idle for most of the second
+#: in which the parent wrote the data files.
+DEPTH = 2
 
 #: Seconds a child that was told to stop gets to exit before it is terminated, then killed.
 _EXIT_S = 5.0
@@ -150,11 +157,12 @@ def _reap(proc: BaseProcess, conn: Connection, *, patient: bool) -> None:
 
 
 class _Child:
-    """One forked child: it sees the figures ``[0, horizon)``; ``index`` is what it renders."""
+    """One forked child: it sees the figures ``[0, horizon)``; ``queue`` is what it was handed
+    and has not returned, in the order it renders them."""
 
     def __init__(self, proc: BaseProcess, conn: Connection, horizon: int) -> None:
         self.proc, self.conn, self.horizon = proc, conn, horizon
-        self.index: int | None = None
+        self.queue: list[int] = []
 
 
 class FigurePool:
@@ -231,14 +239,20 @@ class FigurePool:
                 self._out[i] = _render_one(self._plots[i])
         return [self._out[self._index[id(p)]] for p in plots]  # type: ignore[misc]
 
+    def poll(self) -> None:
+        """Collect the figures the children have finished and hand them more, without waiting
+        (for a caller that is busy with something else meanwhile)."""
+        if self._parallel:
+            self._collect(timeout=0.0)
+            self._dispatch()
+
     def close(self, *, patient: bool = True) -> None:
         """Stop and reap every child (at once if ``patient`` is false)."""
         children, self._children = self._children, []
         for c in children:
-            busy = c.index is not None
-            if busy:  # what it was rendering is rendered here, if it is ever asked for
-                self._pending.append(c.index)  # type: ignore[arg-type]
-            _reap(c.proc, c.conn, patient=patient and not busy)
+            # what it was handed is rendered here, if it is ever asked for
+            self._pending.extend(c.queue)
+            _reap(c.proc, c.conn, patient=patient and not c.queue)
 
     def __enter__(self) -> FigurePool:
         return self
@@ -261,51 +275,59 @@ class FigurePool:
         _reap(child.proc, child.conn, patient=patient)
 
     def _dispatch(self) -> None:
-        """Give every idle child the dearest pending figure it can see; stop a child that can
-        see none; fork children while there are fewer than ``workers`` and figures waiting."""
-        for child in [c for c in self._children if c.index is None]:
-            self._hand_out(child)
+        """Give every idle child the dearest pending figure it can see; stop an idle child that
+        can see none; fork children while there are fewer than ``workers`` and figures waiting;
+        then fill the queues to :data:`DEPTH` with what is left (so that every core gets a
+        figure before any child gets a second)."""
+        for child in list(self._children):
+            self._hand_out(child, 1)
         while len(self._children) < self.workers and self._pending:
-            self._hand_out(self._fork())
+            self._hand_out(self._fork(), 1)
+        for child in list(self._children):
+            self._hand_out(child, DEPTH)
 
-    def _hand_out(self, child: _Child) -> None:
-        visible = [i for i in self._pending if i < child.horizon]
-        index = max(visible, key=lambda i: self._cost[i]) if visible else None
-        try:
-            child.conn.send(index)
-        except OSError:  # the child is gone; its figure (if any) stays pending
-            self._drop(child, patient=False)
-            return
-        if index is None:
-            self._drop(child, patient=True)  # told to stop: it exits at once
-        else:
+    def _hand_out(self, child: _Child, depth: int) -> None:
+        while len(child.queue) < depth:
+            visible = [i for i in self._pending if i < child.horizon]
+            if not visible and child.queue:
+                return
+            index = max(visible, key=lambda i: self._cost[i]) if visible else None
+            try:
+                child.conn.send(index)
+            except OSError:  # the child is gone; that figure stays pending, its queue is
+                self._drop(child, patient=False)  # rendered here (results)
+                return
+            if index is None:
+                self._drop(child, patient=True)  # told to stop: it exits at once
+                return
             self._pending.remove(index)
-            child.index = index
+            child.queue.append(index)
 
     def _collect(self, timeout: float) -> bool:
         """Receive what the busy children have finished (waiting up to ``timeout`` s); False if
         some were busy and none reported in time."""
-        busy = {c.conn: c for c in self._children if c.index is not None}
+        busy = {c.conn: c for c in self._children if c.queue}
         if not busy:
             return True
         ready = wait(list(busy), timeout=timeout)
         for conn in ready:
             assert isinstance(conn, Connection)
             child = busy[conn]
-            index, child.index = child.index, None
-            assert index is not None
+            index = child.queue.pop(0)
             try:
                 kind, i, *payload, shown = conn.recv()
             except (EOFError, OSError) as exc:
+                queued = "".join(f", then {self._plots[j].figure_id!r}" for j in child.queue)
                 warnings.warn(
                     f"a figure-rendering process ended while rendering figure "
-                    f"{self._plots[index].figure_id!r} ({type(exc).__name__}); rendering it in "
-                    "this process",
+                    f"{self._plots[index].figure_id!r}{queued} ({type(exc).__name__}); "
+                    "rendering it in this process",
                     RuntimeWarning,
                     stacklevel=3,
                 )
                 self._drop(child, patient=False)
                 continue
+            assert i == index, (i, index)  # a child renders its queue in order
             for message, category, where in shown:
                 warnings.warn(
                     f"{message} (figure {self._plots[i].figure_id!r}, {where})", category, 3
@@ -324,7 +346,7 @@ class FigurePool:
     def _drain(self) -> None:
         """Hand out and collect until every figure added is rendered or given up on."""
         self._dispatch()
-        while any(c.index is not None for c in self._children):
+        while any(c.queue for c in self._children):
             if not self._collect(timeout=STALL_S):
                 warnings.warn(
                     f"no figure came back from the rendering processes in {STALL_S:g} s; "

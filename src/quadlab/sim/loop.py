@@ -48,7 +48,7 @@ __all__ = [
 COMMAND_NONFINITE = 5
 #: Smallest batch that :func:`quadlab.sim.simulate.simulate` runs by
 #: :func:`run_true_state_lanes` (smaller ones: :func:`run_true_state`; both give the same bits).
-LANES_MIN_BATCH = 2 * LANES
+LANES_MIN_BATCH = LANES // 2
 
 
 def actuation_arrays(batch) -> tuple[np.ndarray, ...]:

@@ -674,7 +674,7 @@ def run_study(
         with FigurePool(cores) as pool:
             report = build_report(sv, comparison, run_info, on_section=pool.add_section)
             (out / RESULTS_NAME).unlink(missing_ok=True)
-            written = write_data(files, out / DATA_DIR)
+            written = write_data(files, out / DATA_DIR, between=pool.poll)
             html = render_html(report, pool=pool)
         report_s = time.perf_counter() - t_report
         ph.step("writing report.html and results.json")

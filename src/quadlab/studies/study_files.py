@@ -76,9 +76,21 @@ def data_files(
     return files
 
 
-def write_data(files: Mapping[str, Callable[[Path], Path]], data: Path) -> list[Path]:
-    """Write every file, then remove the files of an earlier run that this one did not write."""
-    written = [write(data / name) for name, write in files.items()]
+def write_data(
+    files: Mapping[str, Callable[[Path], Path]],
+    data: Path,
+    *,
+    between: Callable[[], None] | None = None,
+) -> list[Path]:
+    """Write every file, then remove the files of an earlier run that this one did not write.
+
+    ``between`` is called after each file (``quadlab study`` keeps its figure pool fed there).
+    """
+    written = []
+    for name, write in files.items():
+        written.append(write(data / name))
+        if between is not None:
+            between()
     keep = set(written)
     for pattern in DATA_PATTERNS:
         for p in data.glob(pattern):

@@ -102,7 +102,7 @@ DEFAULT_POPULATION = 32
 DEFAULT_MARGIN = 0.05
 #: Candidates simulated together in one work unit (one batched simulation). Fixed, so the split
 #: never depends on the executor (and each vehicle's trajectory depends only on its own gains).
-CANDIDATES_PER_UNIT = 16
+CANDIDATES_PER_UNIT = 32
 #: Work-unit id of the thesis design's evaluation (beside generation 0).
 _THESIS_UNIT = "thesis"
 #: Significant digits kept in every searched weight (what the TOML file prints, exactly).

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 from quadlab.analysis.ranking import Comparison
@@ -40,7 +41,13 @@ class ReportInputs:
     sv: Any
     comparison: Comparison
     run_info: RunInfo
-    track_figures: Mapping[str, dict]
+
+    @cached_property
+    def track_figures(self) -> Mapping[str, dict]:
+        """:func:`track_figures` of ``sv``, drawn when the first section asks for them: by then
+        ``quadlab study``'s figure pool renders the earlier sections' figures meanwhile (drawn
+        up front they took about 2 s of the full report, one core busy, the other idle)."""
+        return track_figures(self.sv)
 
 
 #: The sections in the report's order: each maps the inputs to one Section.
@@ -82,7 +89,7 @@ def build_report(
     rendering them while the next sections are built).
     """
     plan = sv.plan
-    inputs = ReportInputs(sv, comparison, run_info, track_figures(sv))
+    inputs = ReportInputs(sv, comparison, run_info)
     title = "Linear and nonlinear control of the AR.Drone 2.0 — study report"
     if plan.quick:
         title += " (quick run)"
