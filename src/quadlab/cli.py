@@ -261,7 +261,15 @@ cli_effects.register(app)  # the simulation-versus-flight study: sim-vs-flight
 
 
 def main() -> None:  # pragma: no cover - console entry point
-    app()
+    """The ``quadlab`` command: the app, then :func:`quadlab._exit.exit_now` (no teardown of
+    the interpreter's heap, about 1 s after a study)."""
+    from quadlab._exit import exit_now
+
+    try:
+        app()
+    except SystemExit as exc:
+        exit_now(exc.code)
+    exit_now(0)
 
 
 if __name__ == "__main__":  # pragma: no cover

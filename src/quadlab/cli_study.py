@@ -201,9 +201,12 @@ def study(
                 n_proc * io.PROCESS_BYTES,
                 f"the study on {execution.local_workers} local workers ({n_proc} processes)",
             )
+        # The pool's fork server imports the numerical stack beside this process's imports;
+        # with no config to check (it may be refused), before this process reads its defaults.
+        if config is None:
+            start_pool_server_for(STUDY_POOL_MODULES, execution)
         cfg = load_config(config)
-        # The pool's fork server imports the numerical stack beside this process's imports.
-        start_pool_server_for(STUDY_POOL_MODULES, execution)
+        start_pool_server_for(STUDY_POOL_MODULES, execution)  # a no-op once it runs
         from quadlab.studies.study import run_study
 
         weights: dict[str, Any] = {a: cfg.weights_for(a) for a in cfg.weights}
