@@ -362,8 +362,8 @@ def test_tune_work_limit_names_both_options_and_the_estimate(no_compute):
         "--generations 10,000 × --population 200",
         no_compute,
     )
-    # 2e6 candidates × 64 ms = 128,000 s = 35.6 h
-    assert "2,000,000 candidate simulations (about 36 h on one core" in line
+    # 2e6 candidates × 8 ms = 16,000 s = 4.4 h
+    assert "2,000,000 candidate simulations (about 4 h on one core" in line
 
 
 def test_tune_prints_its_work_estimate(monkeypatch):

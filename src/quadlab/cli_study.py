@@ -33,10 +33,11 @@ _SUBSYSTEM_HELP = "Subsystem to tune: " + "; ".join(
 MAX_GENERATIONS = 10_000
 MAX_POPULATION = 10_000
 MAX_EVALUATIONS = 1_000_000
-#: Wall time of one candidate (a step simulation on the nonlinear loop, in batches of 16), s, on
-#: the project's 2-core machine, one worker: `quadlab tune -a lqr-cascade -s height --workers 1`
-#: took 4.2 s for 2 × 16 and 10.3 s for 4 × 32 candidates. Used only for the estimate printed.
-TUNE_CANDIDATE_S = 0.064
+#: Wall time of one candidate (a step simulation on the nonlinear loop, in batches of 32, in SIMD
+#: lanes), s, on the project's 2-core machine, one worker: `quadlab tune -a lqr-cascade -s height
+#: --workers 1` took 4.8–5.1 s for its 20 × 32 candidates, start-up included (fl-static x
+#: 4.6–4.9 s). Used only for the estimate printed.
+TUNE_CANDIDATE_S = 0.008
 
 
 def _fmt_duration(seconds: float) -> str:
