@@ -64,7 +64,7 @@ from quadlab.executor import (
 )
 from quadlab.model.params import VehicleParams
 from quadlab.report.files import DATA_DIR, REPORT_NAME
-from quadlab.studies.preload import WORKER_PRELOAD  # noqa: F401 - the pool's preload list
+from quadlab.studies.preload import WORKER_PRELOAD, import_worker_modules  # noqa: F401
 from quadlab.studies.study_files import BODE_UNIT, clear_stale, data_files, write_data
 from quadlab.studies.study_types import (
     FULL,
@@ -640,6 +640,7 @@ def run_study(
     from quadlab.report.sections.tables import data_tables
     from quadlab.studies.ranking import compare_architectures
 
+    import_worker_modules(units)  # not in the pool's result thread during the sweep
     sink = make_progress(progress, "quadlab study", weights=progress_weights(plan))
     run = run_units(units, config, progress=sink)
     summaries = {uid: _summary(v) for uid, v in run.values.items()}
