@@ -1,5 +1,6 @@
 """runtime.udp (loopback only, bounded) and runtime.clock (injected time, one short real run)."""
 
+import socket
 import time
 
 import numpy as np
@@ -67,6 +68,22 @@ def test_udp_close_is_idempotent_and_send_needs_peer():
 def test_free_ports_distinct():
     ports = free_udp_ports(5)
     assert len(set(ports)) == 5
+
+
+def test_free_ports_lie_below_the_ephemeral_range_and_can_be_bound(monkeypatch):
+    from quadlab.runtime import udp
+
+    low = udp._ephemeral_low()
+    ports = free_udp_ports(6)
+    if low is not None:  # Linux: where no port-0 bind or unbound send can take them meanwhile
+        assert all(udp._DRAW_FROM <= p < low for p in ports)
+    for p in ports:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", p))
+    # no readable range (another OS): the kernel picks, as before
+    monkeypatch.setattr(udp, "_EPHEMERAL_RANGE_FILE", "/nonexistent/ip_local_port_range")
+    assert udp._ephemeral_low() is None
+    assert len(set(free_udp_ports(3))) == 3
 
 
 @pytest.mark.parametrize(

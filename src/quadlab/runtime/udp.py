@@ -236,16 +236,51 @@ class UdpEndpoint:
             self.close()
 
 
+#: Linux's ephemeral port range (``ip_local_port_range``): where the kernel picks the port of a
+#: socket bound to port 0 or sending unbound.
+_EPHEMERAL_RANGE_FILE = "/proc/sys/net/ipv4/ip_local_port_range"
+#: Lowest port :func:`free_udp_ports` draws from below the ephemeral range (the flight links'
+#: defaults, 6000, 6001 and 9091, are far below it).
+_DRAW_FROM = 20000
+
+
+def _ephemeral_low() -> int | None:
+    try:
+        with open(_EPHEMERAL_RANGE_FILE) as f:
+            return int(f.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def free_udp_ports(n: int, bind: str = DEFAULT_BIND) -> list[int]:
     """Return ``n`` distinct UDP ports free on ``bind`` now (bound and released at once).
 
-    A port could in principle be taken between this call and its later use; on loopback with
-    ephemeral ports this race is practically absent, and a failed bind is reported by the child.
+    They are drawn at random below the kernel's ephemeral range, where no socket bound to port 0
+    or sending unbound is ever given a port: a port from that range, free here, could be taken
+    before a child bound it, seconds later, after its imports (seen once in CI, "Address already
+    in use" in the fault matrix). Where the range cannot be read or leaves too little room, the
+    kernel picks (port 0). A child that still cannot bind reports it.
     """
-    socks = []
+    import random
+
+    family = socket.AF_INET6 if ":" in bind else socket.AF_INET
+    low = _ephemeral_low()
+    pool = range(_DRAW_FROM, low) if low is not None and low - _DRAW_FROM >= 100 * n else None
+    draws = random.sample(pool, min(len(pool), 20 * n)) if pool is not None else []
+    socks: list[socket.socket] = []
     try:
-        for _ in range(n):
-            s = socket.socket(socket.AF_INET6 if ":" in bind else socket.AF_INET, socket.SOCK_DGRAM)
+        for port in draws:
+            if len(socks) == n:
+                break
+            s = socket.socket(family, socket.SOCK_DGRAM)
+            try:
+                s.bind((bind, port))
+            except OSError:
+                s.close()
+                continue
+            socks.append(s)
+        while len(socks) < n:
+            s = socket.socket(family, socket.SOCK_DGRAM)
             s.bind((bind, 0))
             socks.append(s)
         return [int(s.getsockname()[1]) for s in socks]
