@@ -60,10 +60,12 @@ def main() -> None:
             units[unit_id].run()
     else:
         sys.argv = ["quadlab", *sys.argv[1:]]
-        from quadlab.cli import main as quadlab_main
+        # The app, not quadlab.cli.main: main ends the process (quadlab._exit.exit_now) before
+        # the figures below are printed.
+        from quadlab.cli import app
 
         try:
-            quadlab_main()
+            app()
         except SystemExit:
             pass
     err = sys.stderr

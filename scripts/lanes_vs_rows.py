@@ -2,8 +2,9 @@
 
 For 8, 16 and 32 vehicles (fl-static, combined step, 5 s simulated) the best of five wall times
 of ``simulate`` row by row and in lanes, and whether both give the same states; then the CPU s of
-one full-study tuning unit (16 candidates a batch) with the threshold at 128 and at 16. Wall-clock
-figures for docs/benchmarks.md, not a test; compilation excluded by a warm-up::
+one full-study tuning unit (``CANDIDATES_PER_UNIT`` candidates a batch) with the threshold at 128
+(row by row) and at the default. Wall-clock figures for docs/benchmarks.md, not a test;
+compilation excluded by a warm-up::
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python scripts/lanes_vs_rows.py
 """
@@ -49,7 +50,7 @@ def main() -> None:
         print(f"{n:3d} vehicles: rows {best['rows'] * 1e3:.1f} ms, lanes "
               f"{best['lanes'] * 1e3:.1f} ms, same states: {same}")  # fmt: skip
     units = {u.unit_id: u for u in study_units(plan_study(quick=False))}
-    for threshold in (128, 16):
+    for threshold in (128, default):
         _threshold(threshold)
         units["tune-fl-static-x"].run()  # warm-up
         t = time.process_time()
