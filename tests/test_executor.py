@@ -31,6 +31,7 @@ from quadlab.executor import (
     write_atomic,
     write_results,
 )
+from quadlab.executor.backends import WORKER_ENV
 from quadlab.model.actuation import hover
 from quadlab.model.params import VehicleParams
 from quadlab.progress import NullProgress, RichProgress
@@ -94,6 +95,23 @@ def always_killed(*, seed: int, mass_scale: float) -> dict:
     """Kills its worker on every attempt."""
     os.kill(os.getpid(), signal.SIGKILL)
     raise AssertionError("unreachable")
+
+
+def worker_threads(*, seed: int) -> dict:
+    """What a worker runs with: the thread variables, OpenBLAS's thread count, and whether
+    Numba's CPU target was made ready before this unit (by the fork server's preload)."""
+    from numba.core.base import builtin_registry
+    from numba.core.registry import cpu_target
+    from threadpoolctl import threadpool_info
+
+    from quadlab.executor.backends import WORKER_ENV
+
+    blas = [i["num_threads"] for i in threadpool_info() if i["internal_api"] == "openblas"]
+    return {
+        "env": {k: os.environ.get(k) for k in WORKER_ENV},
+        "openblas": blas,
+        "numba_ready": builtin_registry in cpu_target.target_context._registries,
+    }
 
 
 def _sweep(**extra_by_id) -> tuple[WorkUnit, ...]:
@@ -391,3 +409,45 @@ def test_progress_goes_to_stderr_and_null_progress_is_silent(capsys):
     run_units(_sweep()[:2], ExecutionConfig(workers=1), progress=NullProgress())
     run_units(_sweep()[:2], ExecutionConfig(workers=1))
     assert capsys.readouterr() == ("", "")
+
+
+# ------------------------------------------------------------------ the workers' environment
+
+_POOL_SCRIPT = """
+import json, os, sys
+sys.path.insert(0, sys.argv[1])
+from quadlab.executor import ExecutionConfig, run_units, start_pool_server_for
+from quadlab.executor.units import make_units
+from test_executor import worker_threads
+before = dict(os.environ)
+start_pool_server_for(["test_executor", "quadlab._numba_target"], ExecutionConfig(workers=2))
+units = make_units(worker_threads, {"a": {}, "b": {}}, study_seed=0)
+run = run_units(units, ExecutionConfig(workers=2))
+print(json.dumps({"values": run.values, "parent_env_unchanged": dict(os.environ) == before}))
+"""
+
+
+@pytest.mark.parametrize("caller_sets", [None, "2"])
+def test_pool_workers_get_one_blas_thread_unless_the_caller_chose(caller_sets):
+    """N workers on N cores: each worker's BLAS runs one thread (WORKER_ENV, set in the fork
+    server's environment only), unless the caller's environment says otherwise; the preloaded
+    quadlab._numba_target has filled Numba's tables before the first unit."""
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in WORKER_ENV}
+    if caller_sets is not None:
+        env["OPENBLAS_NUM_THREADS"] = caller_sets
+    proc = subprocess.run(
+        [sys.executable, "-c", _POOL_SCRIPT, str(Path(__file__).parent)],
+        env=env, capture_output=True, text=True, timeout=120, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout)
+    assert out["parent_env_unchanged"]
+    want = caller_sets or "1"
+    for value in out["values"].values():
+        assert value["env"] == {**WORKER_ENV, "OPENBLAS_NUM_THREADS": want}
+        # (OpenBLAS runs at most a thread per core)
+        assert value["openblas"] and set(value["openblas"]) == {min(int(want), os.cpu_count())}
+        assert value["numba_ready"]

@@ -118,6 +118,21 @@ def test_render_png_equals_matplotlib_png_path(kind, dpi):
         assert twice[0] == twice[1]
 
 
+def test_render_png_leaves_matplotlib_s_own_tick_placement_behind():
+    """render_png places each axis's ticks once per state while it draws (figure.py's
+    _ticks_updated_once); afterwards the axes answer with Matplotlib's own method again, and a
+    changed view gives the ticks of the new view."""
+    fig = _MAKERS["lines"](1)
+    render_png(Plot("f", fig, "c", dpi=72))
+    for ax in fig.get_axes():
+        for axis in (ax.xaxis, ax.yaxis):
+            assert "_update_ticks" not in vars(axis)
+    ax = fig.get_axes()[0]
+    ax.set_xlim(0.0, 1000.0)
+    locs = [t.get_loc() for t in ax.xaxis._update_ticks()]
+    assert max(locs) > 100.0
+
+
 def _gone(pid: int) -> bool:
     try:
         os.kill(pid, 0)

@@ -9,6 +9,10 @@ DEFAULT_DT = 0.01
 #: Plant integration substep, s (fixed-step RK4 inside each control period).
 DEFAULT_SUBSTEP = 0.001
 
+#: Agreement required of a designed closed-loop eigenvalue with the thesis's printed one (the
+#: tables print four decimals); ``quadlab.control.designs`` and the report read it here.
+EIGENVALUE_TOLERANCE = 1e-4
+
 #: Architecture names, in the order the thesis presents them.
 ARCHITECTURES = (
     "lqr-single",

@@ -20,7 +20,7 @@ import control
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from quadlab.constants import ARCHITECTURES, DEFAULT_DT
+from quadlab.constants import ARCHITECTURES, DEFAULT_DT, EIGENVALUE_TOLERANCE
 from quadlab.control.lqr import DesignError, lqrd
 from quadlab.linear import (
     augment_integral,
@@ -46,9 +46,6 @@ __all__ = [
     "design_all",
     "weights_from_config",
 ]
-
-#: Agreement required with a printed eigenvalue (the tables print four decimals).
-EIGENVALUE_TOLERANCE = 1e-4
 
 
 def _pm(re: float, im: float) -> tuple[complex, complex]:

@@ -255,7 +255,29 @@ def _mp_context(preload: Iterable[str] = ()) -> multiprocessing.context.BaseCont
     modules = sorted({m for m in preload if m and m != "__main__"})
     if modules:
         ctx.set_forkserver_preload(modules)
+    _ensure_server()
     return ctx
+
+
+#: The environment of the fork server and so of every worker it forks, where the caller's own
+#: environment does not set these: one BLAS thread per worker. The pool already runs a worker per
+#: core; OpenBLAS's own threads on top of that spin for the cores the other workers use (a quick
+#: study's units took 2-3x their CPU time, the sweep 3.0 s instead of 1.7 s, on 2 cores).
+WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def _ensure_server() -> None:
+    """Start the fork server (a no-op once it runs) with :data:`WORKER_ENV` in its environment;
+    this process's environment is left as it was."""
+    from multiprocessing import forkserver
+
+    added = {k: v for k, v in WORKER_ENV.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        forkserver.ensure_running()
+    finally:
+        for k in added:
+            os.environ.pop(k, None)
 
 
 def preload_modules(units: Iterable[WorkUnit]) -> list[str]:
@@ -291,11 +313,7 @@ def start_pool_server_for(modules: Iterable[str], config: ExecutionConfig) -> No
     command can then start the server before it imports the units' modules itself)."""
     if config.mode != "process-pool":
         return
-    ctx = _mp_context(modules)
-    if ctx.get_start_method() == "forkserver":
-        from multiprocessing import forkserver
-
-        forkserver.ensure_running()
+    _mp_context(modules)  # starts the fork server where there is one
 
 
 _Casualties = list[tuple[WorkUnit, BaseException]]

@@ -134,23 +134,74 @@ def render_png(plot: Plot) -> bytes:
     check_figure_labels(fig, name=f"figure {plot.figure_id!r}")
     previous = fig.canvas
     buf = _RawBuffer()
-    try:
-        canvas = FigureCanvasAgg(fig)
-        engine = fig.get_layout_engine()
-        if isinstance(engine, GridLayout) and engine.settles_in_one_pass(fig):
-            # laid out once at the final dpi, then drawn once without the engine (with one,
-            # print_figure lays out and walks every artist again before it draws)
-            with _at_dpi(fig, plot.dpi):
-                engine.execute(fig)
-            with _without_layout_engine(fig):
+    with _ticks_updated_once(fig):
+        try:
+            canvas = FigureCanvasAgg(fig)
+            engine = fig.get_layout_engine()
+            if isinstance(engine, GridLayout) and engine.settles_in_one_pass(fig):
+                # laid out once at the final dpi, then drawn once without the engine (with one,
+                # print_figure lays out and walks every artist again before it draws)
+                with _at_dpi(fig, plot.dpi):
+                    engine.execute(fig)
+                with _without_layout_engine(fig):
+                    canvas.print_figure(buf, format="rgba", dpi=plot.dpi)  # type: ignore[arg-type]
+            else:
+                if engine is not None:
+                    engine.execute(fig)
                 canvas.print_figure(buf, format="rgba", dpi=plot.dpi)  # type: ignore[arg-type]
-        else:
-            if engine is not None:
-                engine.execute(fig)
-            canvas.print_figure(buf, format="rgba", dpi=plot.dpi)  # type: ignore[arg-type]
-    finally:
-        fig.set_canvas(previous)
+        finally:
+            fig.set_canvas(previous)
     return _palette_png(buf.data, size=buf.size)
+
+
+@contextmanager
+def _ticks_updated_once(fig: Figure) -> Iterator[None]:
+    """While the figure is laid out and drawn, each axis of its 2-D axes places and labels its
+    ticks once per state, not once per question asked of it.
+
+    Matplotlib's ``Axis._update_ticks`` runs the locator and the formatter and moves every tick;
+    a tight box asks for it from the axis, from each of the four spines and from the sibling
+    axes' label placement, and the draw asks again: about 15 times per axis and layout pass,
+    half of a report's drawing CPU. Between two questions nothing it reads changes unless the
+    view limits, the axes' place in pixels, the dpi, the scale or the locators and formatters
+    do, so the answer is kept for that state (the latest only: the ticks are moved objects, and
+    an older state's answer no longer describes them). The figure's pixels are unchanged
+    (``tests/test_report_parallel.py`` compares them with Matplotlib's own drawing).
+    """
+    patched: list[Any] = []
+    for ax in fig.get_axes():
+        if getattr(ax, "name", "") != "rectilinear":  # 3-D and polar axes place ticks their way
+            continue
+        axis: Any
+        for axis in (ax.xaxis, ax.yaxis):
+            axis._update_ticks = _once_per_state(axis)  # this axis only, until the end
+            patched.append(axis)
+    try:
+        yield
+    finally:
+        for axis in patched:
+            vars(axis).pop("_update_ticks", None)
+
+
+def _once_per_state(axis: Any) -> Any:
+    update = type(axis)._update_ticks.__get__(axis)
+    last: list[Any] = [None, None]  # the state, the ticks to draw
+
+    def update_ticks() -> list[Any]:
+        ax = axis.axes
+        state = (
+            tuple(axis.get_view_interval()),
+            ax.bbox.bounds,
+            ax.figure.dpi,
+            axis.get_scale(),
+            *(id(f) for f in (axis.get_major_locator(), axis.get_major_formatter())),
+            *(id(f) for f in (axis.get_minor_locator(), axis.get_minor_formatter())),
+        )
+        if last[0] != state:
+            last[:] = [state, update()]
+        return list(last[1])
+
+    return update_ticks
 
 
 @contextmanager
@@ -196,9 +247,14 @@ class _RawBuffer:
 
 def _palette_png(image: bytes, colors: int = 256, *, size: tuple[int, int] | None = None) -> bytes:
     """The figure as an 8-bit palette PNG (white background, no dithering): a quarter to a
-    third of the RGBA bytes, indistinguishable for line plots, and still repeatable (median-cut
+    third of the RGBA bytes, indistinguishable for line plots, and still repeatable (the
     quantization is deterministic). ``image`` is a PNG, or with ``size`` (width, height) px
-    raw 8-bit RGBA bytes, rows top to bottom."""
+    raw 8-bit RGBA bytes, rows top to bottom.
+
+    Pillow's maximum-coverage quantizer, not its median cut: on the quick study's figures it
+    took 33 ms a figure instead of 72 ms (with the encoding), and it is closer to the RGB image
+    (largest channel error 9 instead of 87, 99.9th percentile 5 instead of 14; white stays
+    exact). Fast octree is faster still, but turns the white background to 254."""
     from PIL import Image
 
     if size is None:
@@ -208,7 +264,7 @@ def _palette_png(image: bytes, colors: int = 256, *, size: tuple[int, int] | Non
         rgba = Image.frombuffer("RGBA", size, image, "raw", "RGBA", 0, 1)
     flat = Image.new("RGB", rgba.size, (255, 255, 255))
     flat.paste(rgba, mask=rgba.getchannel("A"))
-    pal = flat.quantize(colors=colors, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    pal = flat.quantize(colors=colors, method=Image.Quantize.MAXCOVERAGE, dither=Image.Dither.NONE)
     out = io.BytesIO()
     # zlib's default level, not PIL's optimize (level 9): 8 % more bytes, half the CPU
     pal.save(out, format="PNG")

@@ -15,12 +15,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from quadlab.constants import INPUT_NAMES, INPUT_UNITS, STATE_NAMES, STATE_UNITS
 from quadlab.model.params import VehicleBatch, VehicleParams, stack_params
+
+if TYPE_CHECKING:  # pragma: no cover - imported where a table is made: the workers that
+    import pandas as pd  # simulate never make one, and pandas takes 0.3 s to import
 
 __all__ = [
     "SimResult",
@@ -221,6 +224,8 @@ class SimResult:
     # -- tables -------------------------------------------------------------------------------
     def to_frame(self) -> pd.DataFrame:
         """Long table: one row per (vehicle, sample), columns with units (see module doc)."""
+        import pandas as pd
+
         N, K = self.n_vehicles, self.n_samples
         cols: dict[str, np.ndarray] = {
             "vehicle": np.repeat(np.arange(N, dtype=np.int64), K),

@@ -11,16 +11,20 @@ from __future__ import annotations
 import importlib
 from collections.abc import Iterable
 
-__all__ = ("STUDY_POOL_MODULES", "WORKER_PRELOAD", "import_worker_modules")
+__all__ = ("SERVER_ONLY", "STUDY_POOL_MODULES", "WORKER_PRELOAD", "import_worker_modules")
 
 #: The modules the unit functions of :mod:`quadlab.studies.study` import when they run, loaded
 #: once by a local pool's fork server before it forks the workers
 #: (:func:`quadlab.executor.preload_modules`).
 WORKER_PRELOAD = tuple(
     f"quadlab.{m}"
-    for m in "analysis.bode analysis.opcount bench control.designs control.factory "
-    "studies.robustness studies.step studies.track studies.tune".split()
+    for m in "_numba_target analysis.bode analysis.opcount bench control.designs "
+    "control.factory studies.robustness studies.step studies.track studies.tune".split()
 )
+
+#: Of those, the ones only the fork server imports: this process loads no kernel in the sweep
+#: (the server prepares Numba's target for the workers it forks, :mod:`quadlab._numba_target`).
+SERVER_ONLY = frozenset({"quadlab._numba_target"})
 
 #: What :func:`quadlab.executor.preload_modules` gives for the study's units: their module and
 #: its :data:`WORKER_PRELOAD`, sorted.
@@ -39,4 +43,5 @@ def import_worker_modules(units: Iterable) -> None:
     from quadlab.executor import preload_modules
 
     for name in preload_modules(units):
-        importlib.import_module(name)
+        if name not in SERVER_ONLY:
+            importlib.import_module(name)

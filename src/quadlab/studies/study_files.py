@@ -9,12 +9,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from quadlab import io_edge
 from quadlab.report.files import DATA_DIR, REPORT_NAME, data_globs
 
-if TYPE_CHECKING:  # pragma: no cover
+if TYPE_CHECKING:  # pragma: no cover - pandas is imported where a table is made (not in the
+    import pandas as pd  # pool's workers, which import this module with the study's units)
+
     from quadlab.studies.study import StudyValues
 
 #: The Bode unit's id, which names its data file (``quadlab.studies.study.BODE_UNIT``).
@@ -104,6 +105,8 @@ def estimates_frame(track) -> pd.DataFrame:
     sample: ``t_s``, the estimated state ``est_<state>_<unit>``, the estimated and true inertial
     acceleration (m/s²) and the estimated jerk (m/s³) where the architecture runs the jerk
     filter."""
+    import pandas as pd
+
     from quadlab.sim.result import STATE_COLUMNS
 
     est = track.estimates

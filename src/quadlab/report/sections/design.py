@@ -6,8 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from quadlab.constants import DEFAULT_DT
-from quadlab.control.designs import EIGENVALUE_TOLERANCE
+from quadlab.constants import DEFAULT_DT, EIGENVALUE_TOLERANCE
 from quadlab.report import (
     Cell,
     Column,

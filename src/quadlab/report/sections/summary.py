@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from quadlab.control.designs import EIGENVALUE_TOLERANCE
+from quadlab.constants import EIGENVALUE_TOLERANCE
 from quadlab.report.sentences import label as _label
 from quadlab.report.sentences import (
     summary_sentences,
