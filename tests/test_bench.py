@@ -126,23 +126,30 @@ def test_report_takes_the_slowest_architecture_and_the_worst_latency():
 
 
 def test_study_timings_order_and_first_run_figure(tmp_path):
-    """``measure_study`` runs the first quick study on an empty kernel cache, then the cached one,
-    then the full study twice, all on one new cache (a recorded fake runner; no timing)."""
+    """``measure_study`` runs the first quick study on an empty kernel cache, then the cached one
+    twice, then the full study three times (the first compiles), all on one new cache; the
+    figures are the best runs (a recorded fake runner; no timing)."""
     from quadlab.bench_study import measure_study
 
     calls = []
-    walls = iter([41.0, 15.0, 60.0, 33.0])
+    walls = iter([41.0, 17.0, 15.0, 60.0, 33.0, 35.0])
 
     def run(args, env):
         calls.append((list(args), env["NUMBA_CACHE_DIR"], env["OPENBLAS_NUM_THREADS"]))
         return next(walls)
 
     t = measure_study(run=run)
-    assert [c[0][:2] for c in calls] == [["study", "--quick"]] * 2 + [["study", "--out"]] * 2
+    assert [c[0][:2] for c in calls] == [["study", "--quick"]] * 3 + [["study", "--out"]] * 3
     assert all(c[0][-1] == "--json" for c in calls)
+    assert len({c[0][-2] for c in calls}) == len(calls)  # each run its own --out
     assert len({c[1] for c in calls}) == 1 and all(c[2] == "1" for c in calls)
     assert (t.quick_first_run_s, t.quick_s, t.full_s) == (41.0, 15.0, 33.0)
     assert t.first_run_compile_s == 26.0
+    d = t.to_dict()
+    assert d["quick_runs_s"] == (17.0, 15.0) and d["full_runs_s"] == (33.0, 35.0)
+    assert (d["quick_s"], d["full_s"], d["first_run_compile_s"]) == (15.0, 33.0, 26.0)
+    with pytest.raises(ValueError, match="repeat"):
+        measure_study(run=run, repeat=0)
     verdicts = judge_targets(dict.fromkeys(TARGETS, 1.0) | t.figures())
     assert {k: verdicts[k].met for k in t.figures()} == {
         "study_full_s": False,

@@ -22,12 +22,14 @@ kernels; wall-clock, so figures from a shared machine vary — nothing is conclu
   loop pays); ``madgwick_batch_per_s`` — the kernel over ``batch`` vehicles per call;
 * ``control_step_us`` — what the flight software pays each 10 ms period for one vehicle:
   ``EstimationPipeline.observe`` (jerk filter on, pre-drawn sensor samples) + ``controller.step``,
-  median and 99th percentile over ``periods`` periods, the worst architecture × filter;
+  median and 99th percentile over ``periods`` periods (of the run, of ``repeat``, with the lowest
+  median), the worst architecture × filter;
 * ``baseline`` — a plain NumPy RK4 of the same 12-state model (one vehicle × real time and batch
   plant-steps/s, plant only), ``ahrs``'s Madgwick (if installed) and rotorpy (if installed:
   ``pip install 'quadlab[bench]'``), with the ratios of quadlab's figures to them;
 * ``machine`` — CPU model, cores, load, versions;
-* ``study`` (``run_bench(study=True)``) — whole ``quadlab study`` runs, :mod:`quadlab.bench_study`.
+* ``study`` (``run_bench(study=True)``) — whole ``quadlab study`` runs, each figure the best of two
+  (:mod:`quadlab.bench_study`).
 
 The compiled paths are what :func:`quadlab.sim.simulate.simulate` runs by default: one vehicle
 single-threaded; a batch of at least ``quadlab.sim.loop.LANES_MIN_BATCH`` vehicles in SIMD lanes
@@ -313,6 +315,15 @@ def _control_step_latency(arch: str, attitude: str, periods: int) -> np.ndarray:
         ctrl.step(t, est, ref)
         out[k] = (clock() - t0) * 1e-3
     return out
+
+
+def _best_latency(arch: str, attitude: str, periods: int, repeat: int) -> Latency:
+    """:func:`_control_step_latency`'s median and 99th percentile, of the run (of ``repeat``, after
+    a warm-up) with the lowest median: the best of several runs, as for the other figures."""
+    _control_step_latency(arch, attitude, min(periods, 200))
+    runs = [_control_step_latency(arch, attitude, periods) for _ in range(repeat)]
+    us = min(runs, key=lambda r: float(np.percentile(r, 50)))
+    return Latency(float(np.percentile(us, 50)), float(np.percentile(us, 99)))
 
 
 # -- baselines -------------------------------------------------------------------------------
@@ -611,8 +622,7 @@ def run_bench(
         for att in ATTITUDE_FILTERS:
             say(f"{arch}: one vehicle, estimators ({att})")
             est[att] = _estimated_rt(arch, att, estimated_s, max(1, repeat - 1))
-            us = _control_step_latency(arch, att, periods)
-            lat[att] = Latency(float(np.percentile(us, 50)), float(np.percentile(us, 99)))
+            lat[att] = _best_latency(arch, att, periods, repeat)
         per[arch] = ArchitectureSpeed(rt, steps, est, lat)
     say("Madgwick")
     mad = _madgwick(batch, repeat)

@@ -5,14 +5,19 @@ imports, the sweep on the local pool, the report), as a user waits for it:
 
 * ``quick_first_run_s`` — ``quadlab study --quick`` with an empty Numba cache
   (``NUMBA_CACHE_DIR`` set to a new directory): every kernel the quick study needs is compiled;
-* ``quick_s`` — the same command again on that cache (the kernels are loaded);
-* ``first_run_compile_s`` — their difference: what the first run after install costs extra;
-* ``full_s`` — ``quadlab study`` on that cache, the second of two runs (the first compiles the
-  kernels only the full study needs, the batch kernel in SIMD lanes of its benchmark units).
+* ``quick_s`` — the same command again on that cache (the kernels are loaded), the best of
+  ``repeat`` runs (every run in ``quick_runs_s``);
+* ``first_run_compile_s`` — ``quick_first_run_s - quick_s``: what the first run after install
+  costs extra;
+* ``full_s`` — ``quadlab study`` on that cache, the best of ``repeat`` runs (``full_runs_s``)
+  after one that compiles the kernels only the full study needs (the batch kernel in SIMD lanes
+  of its benchmark units).
 
-All runs use ``OPENBLAS_NUM_THREADS=1`` and write into a temporary directory that is removed
-afterwards. Wall-clock figures: nothing is concluded from them but whether they meet the
-targets of :data:`quadlab.bench.TARGETS`.
+The best of several runs, as for every other figure of ``quadlab bench``: on a shared machine a
+run is slowed by whatever else runs, never sped up (on this project's 2-core machine the same
+quick study took 6.3-10.7 s within an hour). All runs use ``OPENBLAS_NUM_THREADS=1`` and write
+into a temporary directory that is removed afterwards. Wall-clock figures: nothing is concluded
+from them but whether they meet the targets of :data:`quadlab.bench.TARGETS`.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 __all__ = ["STUDY_FIGURES", "StudyTimes", "measure_study", "run_command"]
 
@@ -40,9 +46,17 @@ _CLI = ("-c", "import sys; from quadlab.cli import main; sys.argv[0] = 'quadlab'
 class StudyTimes:
     """Wall times of whole ``quadlab study`` commands, s (module docstring)."""
 
-    full_s: float
-    quick_s: float
+    full_runs_s: tuple[float, ...]
+    quick_runs_s: tuple[float, ...]
     quick_first_run_s: float
+
+    @property
+    def full_s(self) -> float:
+        return min(self.full_runs_s)
+
+    @property
+    def quick_s(self) -> float:
+        return min(self.quick_runs_s)
 
     @property
     def first_run_compile_s(self) -> float:
@@ -56,8 +70,13 @@ class StudyTimes:
             "first_run_compile_s": self.first_run_compile_s,
         }
 
-    def to_dict(self) -> dict[str, float]:
-        return {**asdict(self), "first_run_compile_s": self.first_run_compile_s}
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "full_s": self.full_s,
+            "quick_s": self.quick_s,
+            **asdict(self),
+            "first_run_compile_s": self.first_run_compile_s,
+        }
 
 
 def run_command(args: Sequence[str], env: dict[str, str]) -> float:
@@ -86,8 +105,12 @@ def run_command(args: Sequence[str], env: dict[str, str]) -> float:
 def measure_study(
     progress: Callable[[str], None] | None = None,
     run: Callable[[Sequence[str], dict[str, str]], float] = run_command,
+    repeat: int = 2,
 ) -> StudyTimes:
-    """The four runs of the module docstring, in that order, on one new Numba cache."""
+    """The runs of the module docstring, in that order, on one new Numba cache: the first
+    quick study, ``repeat`` quick ones, the full one that compiles, ``repeat`` full ones."""
+    if repeat < 1:
+        raise ValueError(f"repeat must be >= 1, got {repeat}")
     say = progress or (lambda msg: None)
     with tempfile.TemporaryDirectory(prefix="quadlab-bench-") as tmp:
         root = Path(tmp)
@@ -98,10 +121,14 @@ def measure_study(
 
         say("quadlab study --quick, empty kernel cache (first run after install)")
         first = study("quick-first", "--quick")
-        say("quadlab study --quick, cached kernels")
-        quick = study("quick", "--quick")
+        quick = []
+        for k in range(repeat):
+            say(f"quadlab study --quick, cached kernels ({k + 1}/{repeat})")
+            quick.append(study(f"quick-{k}", "--quick"))
         say("quadlab study, compiling the kernels only the full study needs")
         study("full-first")
-        say("quadlab study, cached kernels")
-        full = study("full")
-    return StudyTimes(full_s=full, quick_s=quick, quick_first_run_s=first)
+        full = []
+        for k in range(repeat):
+            say(f"quadlab study, cached kernels ({k + 1}/{repeat})")
+            full.append(study(f"full-{k}"))
+    return StudyTimes(full_runs_s=tuple(full), quick_runs_s=tuple(quick), quick_first_run_s=first)

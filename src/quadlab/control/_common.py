@@ -346,9 +346,14 @@ def _aux(value, n: int) -> np.ndarray:
     return a
 
 
+#: NumPy's float64 dtype: every native float64 array has this one instance (an identity test
+#: costs half of ``== np.float64``; an equal dtype of another instance takes the checked path).
+_F64 = np.dtype(np.float64)
+
+
 def _plain(a) -> bool:
     """A float64 C-contiguous ndarray (what the kernels take as is)."""
-    return type(a) is np.ndarray and a.dtype == np.float64 and a.flags.c_contiguous
+    return type(a) is np.ndarray and a.dtype is _F64 and a.flags.c_contiguous
 
 
 def _frozen(a) -> np.ndarray:
@@ -538,7 +543,7 @@ class ControllerBase:
         ):
             return None
         u = np.empty((n, 4))
-        flag = np.zeros(n, dtype=bool)
+        flag = np.empty(n, dtype=bool)  # control_row writes every vehicle's flag
         sp = self.spec
         code = kernels.control_rows_checked(
             sp.kind, sp.G, sp.FB, sp.ovr, sp.prm, st.zeta, st.held, st.y_prev, st.comp,

@@ -197,12 +197,18 @@ def _imu_stack(v, m: int, n: int, name: str) -> np.ndarray | None:
     return v
 
 
+#: NumPy's float64 dtype (the one instance every native float64 array has: an identity test
+#: is half the cost of ``== np.float64``, and an equal dtype of another instance only takes
+#: the general path).
+_F64 = np.dtype(np.float64)
+
+
 def _plain_imu(v, m: int, n: int) -> bool:
     """IMU samples already as the kernel takes them: float64 C-contiguous ``(m, N, 3)``."""
     return (
         type(v) is np.ndarray
+        and v.dtype is _F64
         and v.shape == (m, n, 3)
-        and v.dtype == np.float64
         and v.flags.c_contiguous
     )
 
@@ -285,6 +291,8 @@ class EstimationPipeline:
     name: str = field(init=False)
     state: PipelineState | None = field(init=False, default=None, repr=False)
     _kernel_args: tuple | None = field(init=False, default=None, repr=False)
+    _switches: tuple = field(init=False, default=(), repr=False)  # flags[0, 2, 3, 5] as set
+    _no_yaw: np.ndarray | None = field(init=False, default=None, repr=False)  # zeros, never read
 
     def __post_init__(self) -> None:
         if self.attitude not in ATTITUDE_FILTERS:
@@ -397,14 +405,21 @@ class EstimationPipeline:
         if self._kernel_args is None:
             self._kernel_args = self.kernel_arguments()
         flags, par, K_vel, K_jerk = self._kernel_args
-        flags[0] = m_used
-        flags[2] = samples.yaw is not None
-        flags[3] = samples.attitude is not None
-        # read per call, as the reference path does: a caller may switch it between periods (the
-        # flight's onboard program compensates only once the vehicle has left calibration)
-        flags[5] = int(self.acc_compensation)
+        # acc_compensation is read per call, as the reference path does: a caller may switch it
+        # between periods (the flight's onboard program compensates only once the vehicle has
+        # left calibration); the flags are written only when one changes
+        yaw_on, att_on = samples.yaw is not None, samples.attitude is not None
+        switches = (m_used, yaw_on, att_on, bool(self.acc_compensation))
+        if switches != self._switches:
+            flags[0], flags[2], flags[3], flags[5] = switches
+            self._switches = switches
         # (not read without a yaw; C-contiguous like a given one, so the kernel compiles once)
-        yaw = np.zeros(n) if samples.yaw is None else np.ascontiguousarray(samples.yaw, float)
+        if samples.yaw is None:
+            yaw = self._no_yaw
+            if yaw is None or yaw.shape[0] != n:
+                yaw = self._no_yaw = np.zeros(n)
+        else:
+            yaw = np.ascontiguousarray(samples.yaw, float)
         if yaw.shape != (n,):
             raise ValueError(f"SensorSamples.yaw must have shape ({n},), got {yaw.shape}")
         att = pos if samples.attitude is None else np.ascontiguousarray(samples.attitude, float)
