@@ -31,9 +31,8 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-import control
 import numpy as np
 from scipy.optimize import brentq
 
@@ -43,6 +42,9 @@ from quadlab.control import gain_row
 from quadlab.control.designs import design_architecture
 from quadlab.linear import height, x_inertial, x_outer, y_inertial, y_outer
 from quadlab.model.params import VehicleParams
+
+if TYPE_CHECKING:  # pragma: no cover - python-control (with SciPy's signal, 0.8 s) is
+    import control  # imported where a model is built: a report reads designs without it
 
 __all__ = [
     "BODE_SUBSYSTEMS",
@@ -96,6 +98,8 @@ def outer_loop(
         ``["y", "u"]`` (position, m; outer-loop actuation: ``T − m g`` in N for height,
         θ_ref/φ_ref in rad for x/y).
     """
+    import control
+
     if subsystem not in BODE_SUBSYSTEMS:
         raise ValueError(f"subsystem must be one of {BODE_SUBSYSTEMS}, got {subsystem!r}")
     if plant not in ("design", "cascade"):
@@ -270,6 +274,8 @@ def run_bode(
     ``plants`` picks the loop variants (see :func:`outer_loop`); height is computed once (it has
     no inner loop) and labelled ``"design"``.
     """
+    import control
+
     omega = np.logspace(np.log10(omega_min_rad_s), np.log10(0.98 * math.pi / dt), n_points)
     out = []
     for sub in BODE_SUBSYSTEMS:

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from quadlab.constants import DEFAULT_DT
@@ -26,6 +26,9 @@ from quadlab.sensors.defaults import (
     MOCAP_ATTITUDE_VARIANCE,
     MOCAP_POSITION_VARIANCE,
 )
+
+if TYPE_CHECKING:  # pragma: no cover - python-control (with SciPy's signal, 0.8 s) is
+    import control  # imported where a model is built: a report reads designs without it
 
 __all__ = [
     "integral_loop_controller",
@@ -97,6 +100,8 @@ def integral_loop_controller(
     control.StateSpace
         Discrete (``dt``), named ``name``; inputs ``[r, s0 … s{n-1}, (n)]``, output ``u``.
     """
+    import control
+
     if rule not in INTEGRATOR_RULES:
         raise ValueError(f"integrator rule must be one of {INTEGRATOR_RULES}, got {rule!r}")
     K = np.asarray(K, dtype=float).reshape(-1)
@@ -124,6 +129,8 @@ def integral_loop_controller(
 
 def zoh_full_state(sys_c: control.StateSpace, dt: float, prefix: str) -> control.StateSpace:
     """ZOH discretization with every state as an output (the loops measure full state)."""
+    import control
+
     n = sys_c.nstates
     full = control.ss(sys_c.A, sys_c.B, np.eye(n), np.zeros((n, sys_c.ninputs)))
     sys_d = control.c2d(full, dt, "zoh")
@@ -201,6 +208,8 @@ def noise_loop(base: control.StateSpace, K, integral: bool, dt: float):
     :class:`~quadlab.control.IntegratorBank`). Loop state ``[x_k; ζ_{k−1}]``, input
     ``n_k``, output ``u_k``. Without integral action ``u_k = −K x̃_k``.
     """
+    import control
+
     d = control.c2d(base, dt, method="zoh")
     Ad, Bd, C = np.asarray(d.A), np.asarray(d.B), np.asarray(d.C)
     K = np.atleast_2d(np.asarray(K, dtype=float))
@@ -242,6 +251,8 @@ def noise_sensitivity(
     dt : float
         Control period, s.
     """
+    import control
+
     A_cl, B_cl, C_cl, D_cl = noise_loop(base, K, integral, dt)
     if np.max(np.abs(np.linalg.eigvals(A_cl))) >= 1.0:
         return math.inf

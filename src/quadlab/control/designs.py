@@ -14,9 +14,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
@@ -35,6 +34,9 @@ from quadlab.linear import (
     yaw,
 )
 from quadlab.model.params import VehicleParams
+
+if TYPE_CHECKING:  # pragma: no cover - python-control (with SciPy's signal, 0.8 s) is
+    import control  # imported where a model is built: a report reads designs without it
 
 __all__ = [
     "SubsystemSpec",

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
-import control
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover - python-control (with SciPy's signal, 0.8 s) is
+    import control  # imported where a model is built: a report reads designs without it
 
 __all__ = ["augment_integral"]
 
@@ -15,6 +19,8 @@ def augment_integral(sys: control.StateSpace) -> control.StateSpace:
     output. The reference input of (4.20) is not part of the design model. The LQR gain of this
     model is ``K̄ = [K, −k₁]`` (4.23), so the control law is ``u = −K x + k₁ ζ`` (4.19).
     """
+    import control
+
     A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
     if C.shape[0] != 1:
         raise ValueError("augment_integral needs a single-output model")

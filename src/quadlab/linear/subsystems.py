@@ -8,10 +8,14 @@ continuous-time; the sampled-data design happens in :mod:`quadlab.control.lqr`.
 
 from __future__ import annotations
 
-import control
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from quadlab.model.params import VehicleParams
+
+if TYPE_CHECKING:  # pragma: no cover - python-control (with SciPy's signal, 0.8 s) is
+    import control  # imported where a model is built: a report reads designs without it
 
 __all__ = [
     "double_integrator",
@@ -28,6 +32,8 @@ __all__ = [
 
 
 def _ss(A, B, C, states, inp, out) -> control.StateSpace:
+    import control
+
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
     C = np.asarray(C, dtype=float).reshape(1, A.shape[0])

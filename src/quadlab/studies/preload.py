@@ -16,15 +16,19 @@ __all__ = ("SERVER_ONLY", "STUDY_POOL_MODULES", "WORKER_PRELOAD", "import_worker
 #: The modules the unit functions of :mod:`quadlab.studies.study` import when they run, loaded
 #: once by a local pool's fork server before it forks the workers
 #: (:func:`quadlab.executor.preload_modules`).
-WORKER_PRELOAD = tuple(
-    f"quadlab.{m}"
-    for m in "_numba_target analysis.bode analysis.opcount bench control.designs "
-    "control.factory studies.robustness studies.step studies.track studies.tune".split()
+WORKER_PRELOAD = (
+    "control",  # python-control: quadlab imports it where a model is built, as every unit does
+    *(
+        f"quadlab.{m}"
+        for m in "_numba_target analysis.bode analysis.opcount bench control.designs "
+        "control.factory studies.robustness studies.step studies.track studies.tune".split()
+    ),
 )
 
-#: Of those, the ones only the fork server imports: this process loads no kernel in the sweep
-#: (the server prepares Numba's target for the workers it forks, :mod:`quadlab._numba_target`).
-SERVER_ONLY = frozenset({"quadlab._numba_target"})
+#: Of those, the ones only the fork server imports: this process builds no model and loads no
+#: kernel in the sweep (python-control with SciPy's signal takes 0.8 s to import; the server
+#: prepares Numba's target for the workers it forks, :mod:`quadlab._numba_target`).
+SERVER_ONLY = frozenset({"control", "quadlab._numba_target"})
 
 #: What :func:`quadlab.executor.preload_modules` gives for the study's units: their module and
 #: its :data:`WORKER_PRELOAD`, sorted.
