@@ -92,7 +92,7 @@ _GX, _GY, _GH, _GYAW, _GROLL, _GPITCH, _GRR, _GPR = range(8)
 # where it pays (end of this module).
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _euler_rates(phi, theta, p, q, r):  # pragma: no cover - compiled
     """Eq. (3.4): ``(φ̇, θ̇, ψ̇)``, as :func:`quadlab.control._common.euler_rates`
     (sines and cosines by the model's :func:`~quadlab.model.dynamics.sincos`, tan θ = sin/cos)."""
@@ -103,7 +103,7 @@ def _euler_rates(phi, theta, p, q, r):  # pragma: no cover - compiled
     return p + a * tt, q * cf - r * sf, a / ct
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _integrate(i, col, y, zeta, held, y_prev, started, dt, backward):  # pragma: no cover
     """One integrator of :class:`~quadlab.control._common.IntegratorBank`: ζ += dt·(r − y)."""
     if started[i]:
@@ -112,7 +112,7 @@ def _integrate(i, col, y, zeta, held, y_prev, started, dt, backward):  # pragma:
     y_prev[i, col] = y
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _tilt(theta_x, phi_y, psi):  # pragma: no cover - compiled
     """:func:`quadlab.control._common.tilt_references`: ``(θ_ref, φ_ref)``."""
     s, c = sincos(psi)
@@ -121,7 +121,7 @@ def _tilt(theta_x, phi_y, psi):  # pragma: no cover - compiled
     return c * ax + s * ay, s * ax - c * ay
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fallback(x, i, r0, r1, r2, FB, prm, u):  # pragma: no cover - compiled
     """Level-and-hover command of the FL controllers (nominal hover thrust, attitude PD)."""
     u[i, 0] = prm[0] * prm[1]
@@ -130,7 +130,7 @@ def _fallback(x, i, r0, r1, r2, FB, prm, u):  # pragma: no cover - compiled
     u[i, 3] = -prm[4] * FB[2, 1] * r2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _row_or_zeros(x, i, zero):  # pragma: no cover - compiled
     """Row ``i`` of ``x`` (N, 12) as a 12-tuple, or twelve zeros (where the law is not
     evaluated: the FL laws' safe fallback)."""
@@ -227,7 +227,7 @@ def _lqr_cascade(i, G, gi, zeta, held, y_prev, started, x, ref, ovr, prm, u):  #
     started[i] = True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apply4(alpha, beta, v0, v1, v2, v3):  # pragma: no cover - compiled
     """``α + β v`` for a 4-input law, row by row, summed as NumPy's ``einsum`` sums a row of
     four (even and odd terms apart, then together), so both give the same bits."""
@@ -240,7 +240,7 @@ def _apply4(alpha, beta, v0, v1, v2, v3):  # pragma: no cover - compiled
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _apply3(alpha, beta, v0, v1, v2):  # pragma: no cover - compiled
     """``α + β v`` for a 3-input law, summed in ``einsum``'s order (see :func:`_apply4`)."""
     b0, b1, b2 = beta
