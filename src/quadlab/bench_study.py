@@ -15,7 +15,7 @@ imports, the sweep on the local pool, the report), as a user waits for it:
 
 The best of several runs, as for every other figure of ``quadlab bench``: on a shared machine a
 run is slowed by whatever else runs, never sped up (on this project's 2-core machine the same
-quick study took 6.3-10.7 s within an hour). All runs use ``OPENBLAS_NUM_THREADS=1`` and write
+quick study took 6.3-11.6 s within an hour). All runs use ``OPENBLAS_NUM_THREADS=1`` and write
 into a temporary directory that is removed afterwards. Wall-clock figures: nothing is concluded
 from them but whether they meet the targets of :data:`quadlab.bench.TARGETS`.
 """

@@ -161,8 +161,9 @@ def _ticks_updated_once(fig: Figure) -> Iterator[None]:
 
     Matplotlib's ``Axis._update_ticks`` runs the locator and the formatter and moves every tick;
     a tight box asks for it from the axis, from each of the four spines and from the sibling
-    axes' label placement, and the draw asks again: about 15 times per axis and layout pass,
-    half of a report's drawing CPU. Between two questions nothing it reads changes unless the
+    axes' label placement, and the draw asks again: 2,873 times for the quick report's 190 axes,
+    40 % of its drawing CPU with the ticks' creation; 567 times with this. Between two
+    questions nothing it reads changes unless the
     view limits, the axes' place in pixels, the dpi, the scale or the locators and formatters
     do, so the answer is kept for that state (the latest only: the ticks are moved objects, and
     an older state's answer no longer describes them). The figure's pixels are unchanged
