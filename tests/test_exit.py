@@ -3,13 +3,13 @@ output flushed, the pool's fork server stopped (no process left), a live thread 
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 import textwrap
 
 import pytest
 
+from processes import pid_gone
 from quadlab._exit import _status
 
 
@@ -33,14 +33,6 @@ def _run(body: str, tmp_path) -> subprocess.CompletedProcess:
         timeout=60,
         check=False,
     )
-
-
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 @pytest.mark.skipif(
@@ -68,7 +60,7 @@ def test_exit_now_runs_atexit_flushes_and_stops_the_fork_server(tmp_path):
     assert proc.returncode == 3, proc.stderr
     assert proc.stdout == "buffered, no newline"
     assert (tmp_path / "atexit").read_text() == "ran"
-    assert _gone(int((tmp_path / "server").read_text()))
+    assert pid_gone(int((tmp_path / "server").read_text()))
 
 
 def test_a_running_thread_is_joined_as_by_a_normal_exit(tmp_path):

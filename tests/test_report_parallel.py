@@ -13,6 +13,7 @@ import pytest
 from matplotlib.artist import Artist
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+from processes import pid_gone
 from quadlab.report import (
     Details,
     FigureLabelError,
@@ -133,14 +134,6 @@ def test_render_png_leaves_matplotlib_s_own_tick_placement_behind():
     assert max(locs) > 100.0
 
 
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
-
-
 @pytest.fixture
 def child_pids(monkeypatch):
     """The pids of the children :func:`render_plots` forks."""
@@ -169,12 +162,12 @@ def test_parallel_render_gives_the_in_process_bytes_and_tick_sizes(child_pids):
     assert [t for _, t in parallel] == [t for _, t in serial]
     assert all(t is not None and t > 0 for _, t in parallel)
     assert len({png for png, _ in parallel}) == 5  # five different figures, in their order
-    assert len(child_pids) == 2 and all(map(_gone, child_pids))
+    assert len(child_pids) == 2 and all(map(pid_gone, child_pids))
 
 
 def test_no_more_children_than_figures(child_pids):
     out = render_plots(_plots(2), workers=8)
-    assert len(out) == 2 and len(child_pids) == 2 and all(map(_gone, child_pids))
+    assert len(out) == 2 and len(child_pids) == 2 and all(map(pid_gone, child_pids))
 
 
 def _report(seed0: int) -> Report:
@@ -237,7 +230,7 @@ def test_a_figure_whose_child_fails_is_rendered_here(child_pids, how):
     with pytest.warns(RuntimeWarning, match=match):
         out = render_plots(plots, workers=2)
     assert [png for png, _ in out] == [render_png(p) for p in twins]
-    assert len(child_pids) == 2 and all(map(_gone, child_pids))
+    assert len(child_pids) == 2 and all(map(pid_gone, child_pids))
 
 
 def test_children_are_reaped_on_keyboard_interrupt(child_pids, monkeypatch):
@@ -247,7 +240,7 @@ def test_children_are_reaped_on_keyboard_interrupt(child_pids, monkeypatch):
     monkeypatch.setattr(figure_pool, "wait", interrupted)
     with pytest.raises(KeyboardInterrupt):
         render_plots(_plots(4), workers=2)
-    assert len(child_pids) == 2 and all(map(_gone, child_pids))
+    assert len(child_pids) == 2 and all(map(pid_gone, child_pids))
 
 
 def test_a_stalled_pool_is_stopped_and_the_rest_rendered_here(child_pids, monkeypatch):
@@ -256,7 +249,7 @@ def test_a_stalled_pool_is_stopped_and_the_rest_rendered_here(child_pids, monkey
     with pytest.warns(RuntimeWarning, match="no figure came back"):
         out = render_plots(plots, workers=2)
     assert [png for png, _ in out] == [render_png(p) for p in twins]
-    assert len(child_pids) == 2 and all(map(_gone, child_pids))
+    assert len(child_pids) == 2 and all(map(pid_gone, child_pids))
 
 
 def test_the_pool_preloads_every_module_the_study_units_import():
@@ -337,7 +330,7 @@ def test_figures_added_while_the_report_is_built_come_back_as_in_process(child_p
     assert page == render_html(Report("incremental", ["summary"], twins))
     assert page.count("<img ") == 8
     # Children forked as figures came, never more than two at a time, every one reaped.
-    assert 2 <= len(child_pids) <= 8 and all(map(_gone, child_pids))
+    assert 2 <= len(child_pids) <= 8 and all(map(pid_gone, child_pids))
 
 
 def test_a_pool_closed_by_an_error_while_building_leaves_no_child(child_pids):
@@ -347,4 +340,4 @@ def test_a_pool_closed_by_an_error_while_building_leaves_no_child(child_pids):
         with FigurePool(2) as pool:
             pool.add(_plots(3))
             raise ZeroDivisionError("while building")
-    assert len(child_pids) == 2 and all(map(_gone, child_pids))
+    assert len(child_pids) == 2 and all(map(pid_gone, child_pids))

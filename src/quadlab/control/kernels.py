@@ -84,12 +84,17 @@ THRUST_MIN_N = 1e-3
 
 _GX, _GY, _GH, _GYAW, _GROLL, _GPITCH, _GRR, _GPR = range(8)
 
-# The helpers and the laws below are compiled once each and called (LLVM inlines the small
-# helpers). Numba's IR inliner (``inline="always"``) re-types an inlined body at every call
-# site, which made ``control_row`` the dearest kernel to compile: 22.8 CPU s with every helper
-# inlined; with only the laws inlined, a first tracking run still compiled about 4 CPU s more
-# than with them called. Only :data:`control_row_lanes`, the lane kernel's, inlines the laws,
-# where it pays (end of this module).
+# The small helpers below are inlined by Numba into the laws (``inline="always"``): called,
+# each took its arrays by value, a dozen calls per vehicle, and LLVM did not inline them.
+# Inlined, ``control_rows_checked`` takes 25-35 % less per vehicle (lqr-single 800 -> 610 ns,
+# fl-cascade 1,400 -> 970 ns, 1,000 vehicles) and the 10,000-vehicle lanes run 20-50 % more
+# plant-steps/s, for the same compilation time (12-13 CPU s for control_rows_checked either
+# way; alternating runs on new caches, scripts/control_kernel_cost.py, docs/benchmarks.md). The
+# model's ``sincos`` and the generated FL functions stay called. Numba's IR inliner re-types an
+# inlined body at every call site, so the laws themselves are compiled once each and called:
+# with them inlined a first tracking run compiled about 4 CPU s more. Only
+# :data:`control_row_lanes`, the lane kernel's, inlines the laws, where it pays (end of this
+# module).
 
 
 @njit(cache=True, inline="always")

@@ -252,10 +252,11 @@ def _palette_png(image: bytes, colors: int = 256, *, size: tuple[int, int] | Non
     quantization is deterministic). ``image`` is a PNG, or with ``size`` (width, height) px
     raw 8-bit RGBA bytes, rows top to bottom.
 
-    Pillow's maximum-coverage quantizer, not its median cut: on the quick study's figures it
-    took 33 ms a figure instead of 72 ms (with the encoding), and it is closer to the RGB image
-    (largest channel error 9 instead of 87, 99.9th percentile 5 instead of 14; white stays
-    exact). Fast octree is faster still, but turns the white background to 254."""
+    Pillow's maximum-coverage quantizer, not its median cut: on eight of the quick study's
+    figures it took 33–44 ms a figure instead of 72 ms (with the encoding), and it is closer to
+    the RGB image (largest channel error 9 instead of 87, 99.9th percentile at most 8 instead
+    of 17; white stays exact). Fast octree is faster still, but turns the white background to
+    254 (``scripts/quantizers.py``)."""
     from PIL import Image
 
     if size is None:
